@@ -1,0 +1,42 @@
+# surgcli — set-up and the main pipeline. `make demo` and `make test` do all the set-up.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+SURG := $(BIN)/surg
+OUT ?= out
+SAMPLE := sample_data
+
+.PHONY: demo test lint bench sample-data clean venv
+
+$(BIN)/activate:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+
+$(VENV)/.installed: $(BIN)/activate pyproject.toml
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+# The main pipeline on the embedded sample data.
+demo: $(VENV)/.installed
+	@mkdir -p $(OUT)
+	$(SURG) ingest $(SAMPLE)/jigsaws -o $(OUT)/demos.parquet
+	$(SURG) info $(OUT)/demos.parquet
+
+test: $(VENV)/.installed
+	$(BIN)/python -m pytest -q -n 2 tests
+
+lint: $(VENV)/.installed
+	$(BIN)/ruff check surgcli tests benchmarks scripts
+	$(BIN)/mypy surgcli
+
+bench: $(VENV)/.installed
+	$(BIN)/pip install --quiet -e '.[dev,bench]'
+	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+sample-data: $(VENV)/.installed
+	$(BIN)/python scripts/make_sample_data.py $(SAMPLE)
+
+clean:
+	rm -rf $(OUT) .pytest_cache

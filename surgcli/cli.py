@@ -1,0 +1,67 @@
+"""The ``surg`` command line: a Typer app over the surgcli library.
+
+Commands are registered here, in one list; each lives in
+``surgcli/commands/<name>.py`` as a ``*_cli`` function.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import typer
+
+from surgcli import __version__
+from surgcli.commands._common import STATE
+
+app = typer.Typer(
+    name="surg",
+    help="Turn recordings of surgical-robot demonstrations into reusable robot skills.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+eval_app = typer.Typer(help="Score segmentations, trials, tracking and skills.", no_args_is_help=True)
+
+#: (command name, module under surgcli.commands, function) — the one list of commands.
+COMMANDS: list[tuple[str, str, str]] = [
+    ("ingest", "ingest", "ingest_cli"),
+    ("info", "info", "info_cli"),
+]
+#: Subcommands of ``surg eval``.
+EVAL_COMMANDS: list[tuple[str, str, str]] = []
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"surg {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    debug: bool = typer.Option(False, "--debug", help="Show tracebacks on errors."),
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
+    """Turn recordings of surgical-robot demonstrations into reusable robot skills."""
+    STATE["debug"] = debug
+
+
+def _register() -> None:
+    for name, module, func in COMMANDS:
+        mod = importlib.import_module(f"surgcli.commands.{module}")
+        app.command(name)(getattr(mod, func))
+    if EVAL_COMMANDS:
+        for name, module, func in EVAL_COMMANDS:
+            mod = importlib.import_module(f"surgcli.commands.{module}")
+            eval_app.command(name)(getattr(mod, func))
+        app.add_typer(eval_app, name="eval")
+
+
+_register()
+
+
+def main() -> None:
+    """Entry point of the ``surg`` console script."""
+    app()

@@ -1,0 +1,179 @@
+"""The conventions every ``surg`` command shares, in one place.
+
+* data to stdout or ``-o FILE``, everything else to stderr;
+* exit 0 on success, 1 on bad data, 2 on bad usage;
+* one-line errors, no traceback unless ``--debug``;
+* progress bars on stderr, only on a terminal, only for work longer than ~1 s.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, TypeVar
+
+import typer
+
+from surgcli.errors import SurgError
+
+T = TypeVar("T")
+F = TypeVar("F", bound=Callable[..., Any])
+
+STATE = {"debug": False}
+_log_configured = False
+
+
+class _StderrHandler(logging.Handler):
+    def emit(self, record: logging.LogRecord) -> None:
+        level = "warning" if record.levelno >= logging.WARNING else "note"
+        sys.stderr.write(f"surg: {level}: {record.getMessage()}\n")
+
+
+def configure_logging() -> None:
+    """Send the ``surgcli`` logger to stderr as ``surg: warning: …`` lines."""
+    global _log_configured
+    logger = logging.getLogger("surgcli")
+    if not _log_configured:
+        logger.addHandler(_StderrHandler())
+        logger.propagate = False
+        _log_configured = True
+    logger.setLevel(logging.INFO)
+
+
+def fail(message: str, code: int = 1) -> typer.Exit:
+    """Print ``surg: error: message`` to stderr and return the Exit to raise."""
+    sys.stderr.write(f"surg: error: {message}\n")
+    return typer.Exit(code)
+
+
+def handle_errors(fn: F) -> F:
+    """Decorator for command functions: turn surgcli errors into one line and an exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        configure_logging()
+        try:
+            return fn(*args, **kwargs)
+        except SurgError as exc:
+            if STATE["debug"]:
+                raise
+            msg = " ".join(str(exc).split("\n"))
+            raise fail(msg, exc.exit_code) from None
+        except (typer.Exit, typer.Abort, SystemExit):
+            raise
+        except KeyboardInterrupt:
+            raise fail("interrupted", 130) from None
+        except BrokenPipeError:
+            raise typer.Exit(1) from None
+        except Exception as exc:  # an unexpected failure is still one line
+            if STATE["debug"]:
+                raise
+            raise fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
+                       1) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def check_binary_stdout(output: str) -> None:
+    """Refuse to write binary data (Parquet) to a terminal."""
+    if output == "-" and sys.stdout.isatty():
+        raise fail("refusing to write Parquet to a terminal; give -o FILE or redirect stdout", 2)
+
+
+def echo_json(obj: Any) -> None:
+    """Write ``obj`` as indented JSON to stdout."""
+    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
+
+
+def _default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return str(o)
+
+
+def stdout_is_terminal() -> bool:
+    return sys.stdout.isatty()
+
+
+def track(items: Iterable[T], total: int | None = None, description: str = "") -> Iterator[T]:
+    """Iterate ``items`` with a rich progress bar on stderr, only on a terminal.
+
+    The bar appears only once the work has taken more than about a second.
+    """
+    if not sys.stderr.isatty():
+        yield from items
+        return
+    from rich.progress import Progress
+
+    start = time.monotonic()
+    progress: Progress | None = None
+    task = None
+    try:
+        for i, item in enumerate(items):
+            if progress is None and time.monotonic() - start > 1.0:
+                progress = Progress(transient=True, console=_stderr_console())
+                progress.start()
+                task = progress.add_task(description, total=total, completed=i)
+            yield item
+            if progress is not None and task is not None:
+                progress.advance(task)
+    finally:
+        if progress is not None:
+            progress.stop()
+
+
+def _stderr_console() -> Any:
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def print_table(title: str, columns: list[str], rows: list[list[Any]]) -> None:
+    """Render a table to stdout: rich on a terminal, tab-separated text otherwise."""
+    if sys.stdout.isatty():
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title=title)
+        for c in columns:
+            table.add_column(c)
+        for r in rows:
+            table.add_row(*[_fmt(v) for v in r])
+        Console().print(table)
+    else:
+        sys.stdout.write(f"# {title}\n" if title else "")
+        sys.stdout.write("\t".join(columns) + "\n")
+        for r in rows:
+            sys.stdout.write("\t".join(_fmt(v) for v in r) + "\n")
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def parse_floats(text: str | None, n: int | tuple[int, ...], option: str) -> list[float] | None:
+    """Parse ``"1,2,3"`` into floats, checking the count; ``None`` passes through."""
+    if text is None:
+        return None
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise fail(f"{option}: expected comma-separated numbers, got {text!r}", 2) from None
+    counts = (n,) if isinstance(n, int) else n
+    if len(vals) not in counts:
+        raise fail(f"{option}: expected {' or '.join(map(str, counts))} numbers, got {len(vals)}", 2)
+    return vals

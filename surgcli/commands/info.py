@@ -1,0 +1,39 @@
+"""``surg info``: what is in a table or an action library."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import echo_json, handle_errors, print_table
+
+
+@handle_errors
+def info_cli(
+    path: str = typer.Argument(..., help="A demonstrations or segments table, or an action library."),
+    json_: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+) -> None:
+    """Summarise demos, samples, duration, rate, arms, columns and gesture counts."""
+    from surgcli.info import summarize
+
+    s = summarize(path)
+    if json_:
+        echo_json(s)
+        return
+    rows = [[k, _short(v)] for k, v in s.items() if k not in ("per_demo", "columns", "actions")]
+    print_table(f"{s.get('kind', '')}: {path}", ["field", "value"], rows)
+    if s.get("per_demo"):
+        cols = list(s["per_demo"][0])
+        print_table("demos", cols, [[d[c] for c in cols] for d in s["per_demo"]])
+    if s.get("actions"):
+        cols = list(s["actions"][0])
+        print_table("actions", cols, [[a[c] for c in cols] for a in s["actions"]])
+
+
+def _short(v: object) -> str:
+    if isinstance(v, dict):
+        return ", ".join(f"{k}: {_short(x)}" for k, x in v.items())
+    if isinstance(v, list):
+        return ", ".join(map(str, v))
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)

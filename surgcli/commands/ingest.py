@@ -1,0 +1,40 @@
+"""``surg ingest``: recordings in, one demonstrations table out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from surgcli.commands._common import check_binary_stdout, handle_errors, track
+
+
+@handle_errors
+def ingest_cli(
+    sources: list[Path] = typer.Argument(..., help="Files or folders: a JIGSAWS root, task folder or "
+                                         "kinematics file; dVRK CSV files; …", show_default=False),
+    output: str = typer.Option("-", "-o", "--output", help="Output .parquet file, or - for stdout."),
+    format: str | None = typer.Option(None, "--format", "-f",
+                                      help="Input format (default: auto-detect). See `surg ingest --help`."),
+    lenient: bool = typer.Option(False, "--lenient",
+                                 help="Clip or skip malformed lines instead of failing; counts go to stderr."),
+    arm: str | None = typer.Option(None, "--arm", help="Arm name for files whose name does not say it (dVRK CSV)."),
+    topic: str | None = typer.Option(None, "--topic",
+                                     help="Topic of a single dVRK CSV whose name does not say it "
+                                          "(measured_cp, setpoint_cp, measured_js, jaw/measured_js …)."),
+    column_map: Path | None = typer.Option(None, "--column-map",
+                                           help="JSON file mapping schema columns to CSV columns (dVRK CSV layout c)."),
+    demo: str | None = typer.Option(None, "--demo", help="Demo id for a single recording (default: from the file name)."),
+) -> None:
+    """Read recordings into the demonstrations table (schema v1, docs/schema.md)."""
+    from surgcli.formats.base import ReadOptions
+    from surgcli.ingest import ingest
+    from surgcli.schema import write_table
+
+    check_binary_stdout(output)
+    extra = {k: v for k, v in {"arm": arm, "topic": topic, "column_map": column_map, "demo": demo}.items()
+             if v is not None}
+    opts = ReadOptions(lenient=lenient, extra=extra)
+    table = ingest(sources, format=format, options=opts,
+                   on_item=lambda items: track(items, total=len(items), description="ingest"))
+    write_table(table.df, table.meta, output)

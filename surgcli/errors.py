@@ -1,0 +1,52 @@
+"""Errors with the exit codes of the ``surg`` conventions.
+
+Every error raised on purpose by surgcli is a :class:`SurgError` whose message is
+one line: what was expected, what was found, and where (file, line or record,
+column). The command line prints that line and exits with ``exit_code``; it never
+prints a traceback unless ``--debug`` is given.
+"""
+
+from __future__ import annotations
+
+
+class SurgError(Exception):
+    """Base class of surgcli's errors; ``exit_code`` is what ``surg`` exits with."""
+
+    exit_code = 1
+
+
+class DataError(SurgError):
+    """The input data is malformed, truncated, empty or inconsistent (exit 1)."""
+
+    exit_code = 1
+
+
+class UsageError(SurgError):
+    """The command was called wrongly: bad option value, missing file (exit 2)."""
+
+    exit_code = 2
+
+
+def where(path: object, line: int | None = None, column: object | None = None,
+          record: int | None = None) -> str:
+    """Format a location prefix such as ``a.txt:12: column 5``.
+
+    Parameters
+    ----------
+    path : path-like or str
+        The file.
+    line : int, optional
+        1-based line number.
+    column : int or str, optional
+        Column index (1-based) or name.
+    record : int, optional
+        0-based record index (for binary formats).
+    """
+    s = str(path)
+    if line is not None:
+        s += f":{line}"
+    if record is not None:
+        s += f": record {record}"
+    if column is not None:
+        s += f": column {column}"
+    return s

@@ -1,0 +1,47 @@
+"""Input formats behind one reader interface, with a registry and auto-detection.
+
+Each module defines one :class:`~surgcli.formats.base.Format`. The registry maps
+``--format`` names to them; :func:`detect` picks the first whose ``detect``
+accepts a path. Modules are imported lazily.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from surgcli.errors import UsageError
+from surgcli.formats.base import Demo, Format, Item, ReadOptions
+
+__all__ = ["Demo", "Format", "Item", "ReadOptions", "REGISTRY", "get_format", "detect", "names"]
+
+#: ``--format`` name -> (module, class). Detection tries them in this order.
+REGISTRY: dict[str, tuple[str, str]] = {
+    "jigsaws": ("surgcli.formats.jigsaws", "JigsawsFormat"),
+    "dvrk-csv": ("surgcli.formats.dvrk_csv", "DvrkCsvFormat"),
+}
+
+
+def names() -> list[str]:
+    """Registered format names, in detection order."""
+    return list(REGISTRY)
+
+
+def get_format(name: str) -> Format:
+    """The format registered as ``name``."""
+    try:
+        module, cls = REGISTRY[name]
+    except KeyError:
+        raise UsageError(f"--format: unknown format {name!r}; expected one of {', '.join(REGISTRY)}") from None
+    return getattr(importlib.import_module(module), cls)()  # type: ignore[no-any-return]
+
+
+def detect(path: Path) -> Format:
+    """The first registered format that recognises ``path``."""
+    if not path.exists():
+        raise UsageError(f"{path}: no such file or folder")
+    for name in REGISTRY:
+        fmt = get_format(name)
+        if fmt.detect(path):
+            return fmt
+    raise UsageError(f"{path}: format not recognised; give --format, one of {', '.join(REGISTRY)}")

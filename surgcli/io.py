@@ -1,0 +1,113 @@
+"""Atomic output and ``-`` for stdin/stdout.
+
+Every file surgcli writes goes through :func:`atomic_output`: the data is written
+to a temporary file beside the destination and renamed over it only once it is
+complete, so a failed or interrupted run leaves no partial file and an existing
+output untouched. ``-`` means standard output; Parquet read from standard input
+is buffered first, since a pipe cannot seek.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+from surgcli.errors import UsageError
+
+STDIO = "-"
+
+
+def is_stdio(path: str | os.PathLike[str] | None) -> bool:
+    """Whether ``path`` is ``-`` (standard input or output)."""
+    return path is not None and str(path) == STDIO
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike[str], binary: bool = True) -> Iterator[Path]:
+    """Yield a temporary path to write; rename it onto ``path`` on success.
+
+    With ``path == "-"`` the temporary file is copied to standard output on
+    success instead. On any exception the temporary file is removed and the
+    destination is left as it was.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination file, or ``-`` for standard output.
+    binary : bool
+        Whether the content is binary (used for stdout only).
+    """
+    if is_stdio(path):
+        fd, tmp = tempfile.mkstemp(prefix=".surg-", suffix=".tmp")
+        os.close(fd)
+        tmp_path = Path(tmp)
+        try:
+            yield tmp_path
+            with open(tmp_path, "rb") as fh:
+                out = sys.stdout.buffer
+                shutil.copyfileobj(fh, out)
+                out.flush()
+        finally:
+            tmp_path.unlink(missing_ok=True)
+        return
+    dest = Path(path)
+    parent = dest.parent if str(dest.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{dest}: output folder {parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, dest)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary directory; move it onto ``path`` on success.
+
+    An existing directory at ``path`` is replaced only after the new one is
+    complete. On failure the temporary directory is removed.
+    """
+    dest = Path(path)
+    parent = dest.parent if str(dest.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{dest}: output folder {parent} does not exist")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=parent))
+    try:
+        yield tmp
+        if dest.exists():
+            backup = parent / f".{dest.name}.replaced"
+            if backup.exists():
+                shutil.rmtree(backup)
+            os.replace(dest, backup)
+            os.replace(tmp, dest)
+            shutil.rmtree(backup, ignore_errors=True)
+        else:
+            os.replace(tmp, dest)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def read_input_bytes(path: str | os.PathLike[str]) -> BinaryIO:
+    """Open ``path`` for binary reading; ``-`` buffers standard input in memory.
+
+    Returns a seekable binary file object.
+    """
+    if is_stdio(path):
+        return io.BytesIO(sys.stdin.buffer.read())
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"{p}: no such file")
+    return open(p, "rb")

@@ -1,0 +1,516 @@
+"""Schema v1: the tables every surgcli command reads and writes.
+
+``docs/schema.md`` is the human-readable form of this module. Tables are Parquet
+files whose key-value metadata holds, under the key ``surgcli``, a JSON object
+with at least ``schema_version`` and ``kind``. A table written by another tool
+(pandas, polars, DuckDB) with the documented columns and no such metadata is
+accepted as the current schema.
+
+Conventions: lengths in metres, angles in radians, time ``t`` in seconds since
+the demo's first sample, quaternions ``qx qy qz qw`` (scalar last, as in SciPy)
+and sign-continuous along time.
+
+Kinds
+-----
+demonstrations
+    One row per sample: ``demo, frame, t`` [, ``stamp_ns``], per-arm columns
+    ``{arm}_x …``, ``gesture``, policy step data ``state_k``, ``action_k`` ….
+segments
+    One row per segment: ``demo, index, label, start, stop, t_start, t_stop,
+    method`` [, ``arm``]; ``start`` inclusive, ``stop`` exclusive (frames).
+objects
+    Poses of tracked objects: ``demo, t, object, x, y, z, qx, qy, qz, qw``
+    [, ``frame``, ``radius``, ``ok``].
+frames
+    Stereo or image frames: ``demo, frame, t, left, right`` (file paths, or a
+    video path with ``left_index``/``right_index``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from surgcli.errors import DataError, UsageError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    import pyarrow as pa
+
+SCHEMA_VERSION = "1.0"
+"""Version written by this release: ``MAJOR.MINOR``; readers refuse an unknown major."""
+
+META_KEY = b"surgcli"
+KINDS = ("demonstrations", "segments", "objects", "frames")
+
+#: Per-arm fields, in output order, with their units.
+ARM_FIELDS: dict[str, str] = {
+    "x": "m", "y": "m", "z": "m",
+    "qx": "1", "qy": "1", "qz": "1", "qw": "1",
+    "vx": "m/s", "vy": "m/s", "vz": "m/s",
+    "wx": "rad/s", "wy": "rad/s", "wz": "rad/s",
+    "jaw": "rad",
+}
+#: Setpoint (commanded) counterparts of the pose and jaw, ``{arm}_sp_x`` ….
+SETPOINT_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "jaw")
+POSITION = ("x", "y", "z")
+QUATERNION = ("qx", "qy", "qz", "qw")
+VELOCITY = ("vx", "vy", "vz")
+ANGULAR_VELOCITY = ("wx", "wy", "wz")
+STEP_FLAGS = ("is_first", "is_last", "is_terminal")
+
+_ARM_FIELD_RE = "|".join(ARM_FIELDS)
+_ARM_COLUMN = re.compile(
+    rf"^(?P<arm>[a-z][a-z0-9]*)_(?P<field>(?:sp_)?(?:{_ARM_FIELD_RE})|(?:sp_)?j[0-9]+|jv[0-9]+|jf[0-9]+)$"
+)
+_NOT_ARMS = {"state", "action", "t", "stamp", "is", "left", "right"}
+
+
+def pose_columns(arm: str, setpoint: bool = False) -> list[str]:
+    """Names of the position and quaternion columns of ``arm``.
+
+    Returns ``[f"{arm}_x", …, f"{arm}_qw"]`` (7 names), or the ``_sp_``
+    (setpoint) names with ``setpoint=True``.
+    """
+    sp = "sp_" if setpoint else ""
+    return [f"{arm}_{sp}{f}" for f in (*POSITION, *QUATERNION)]
+
+
+def arms(columns: Iterable[str]) -> list[str]:
+    """Arm prefixes present in ``columns``, in order of first appearance.
+
+    An arm is any lower-case prefix with an ``{arm}_x`` column (``psm1``,
+    ``mtml`` …).
+    """
+    cols = list(columns)
+    present = set(cols)
+    seen: list[str] = []
+    for c in cols:
+        m = _ARM_COLUMN.match(c)
+        if m and m["arm"] not in _NOT_ARMS and m["arm"] not in seen and f"{m['arm']}_x" in present:
+            seen.append(m["arm"])
+    return seen
+
+
+def arm_of_column(column: str) -> tuple[str, str] | None:
+    """Split an arm column into ``(arm, field)``, or ``None`` if it is not one."""
+    m = _ARM_COLUMN.match(column)
+    if not m or m["arm"] in _NOT_ARMS:
+        return None
+    return m["arm"], m["field"]
+
+
+# --- column types -------------------------------------------------------------
+
+_STRING, _INT, _FLOAT, _BOOL = "string", "int64", "float64", "bool"
+
+_REQUIRED: dict[str, dict[str, str]] = {
+    "demonstrations": {"demo": _STRING, "frame": _INT, "t": _FLOAT},
+    "segments": {"demo": _STRING, "label": _STRING, "start": _INT, "stop": _INT},
+    "objects": {"demo": _STRING, "t": _FLOAT, "object": _STRING,
+                "x": _FLOAT, "y": _FLOAT, "z": _FLOAT,
+                "qx": _FLOAT, "qy": _FLOAT, "qz": _FLOAT, "qw": _FLOAT},
+    "frames": {"demo": _STRING, "frame": _INT, "t": _FLOAT, "left": _STRING, "right": _STRING},
+}
+_OPTIONAL: dict[str, dict[str, str]] = {
+    "demonstrations": {"stamp_ns": _INT, "gesture": _STRING, "instruction": _STRING,
+                       "reward": _FLOAT, "discount": _FLOAT,
+                       "is_first": _BOOL, "is_last": _BOOL, "is_terminal": _BOOL},
+    "segments": {"index": _INT, "t_start": _FLOAT, "t_stop": _FLOAT, "method": _STRING,
+                 "arm": _STRING},
+    "objects": {"frame": _INT, "radius": _FLOAT, "ok": _BOOL},
+    "frames": {"left_index": _INT, "right_index": _INT, "stamp_ns": _INT},
+}
+_PATTERNS: dict[str, list[tuple[re.Pattern[str], str]]] = {
+    "demonstrations": [(re.compile(r"^(state|action)_[0-9]+$"), _FLOAT)],
+}
+
+
+def column_type(kind: str, column: str) -> str | None:
+    """Documented type of ``column`` in a table of ``kind``, or ``None`` if free."""
+    spec = {**_REQUIRED[kind], **_OPTIONAL[kind]}
+    if column in spec:
+        return spec[column]
+    if kind == "demonstrations":
+        if arm_of_column(column) is not None:
+            return _FLOAT
+        for pat, typ in _PATTERNS[kind]:
+            if pat.match(column):
+                return typ
+    return None
+
+
+def _arrow_matches(typ: pa.DataType, want: str) -> bool:
+    import pyarrow as pa
+
+    if want == _STRING:
+        return bool(pa.types.is_string(typ) or pa.types.is_large_string(typ)
+                    or pa.types.is_string_view(typ) or pa.types.is_null(typ)
+                    or (pa.types.is_dictionary(typ) and pa.types.is_string(typ.value_type)))
+    if want == _INT:
+        return bool(pa.types.is_integer(typ))
+    if want == _FLOAT:
+        return bool(pa.types.is_floating(typ) or pa.types.is_integer(typ) or pa.types.is_null(typ))
+    if want == _BOOL:
+        return bool(pa.types.is_boolean(typ) or pa.types.is_null(typ))
+    return True
+
+
+def _arrow_type(want: str) -> pa.DataType:
+    import pyarrow as pa
+
+    return {_STRING: pa.string(), _INT: pa.int64(), _FLOAT: pa.float64(), _BOOL: pa.bool_()}[want]
+
+
+# --- metadata -----------------------------------------------------------------
+
+def new_metadata(kind: str, **fields: Any) -> dict[str, Any]:
+    """Metadata dict for a new table of ``kind`` with this release's version."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown table kind {kind!r}; expected one of {', '.join(KINDS)}")
+    meta: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "kind": kind}
+    meta.update(fields)
+    return meta
+
+
+def check_version(meta: dict[str, Any], source: object) -> None:
+    """Refuse metadata whose ``schema_version`` major this release does not know."""
+    version = str(meta.get("schema_version", ""))
+    major = version.split(".")[0]
+    if major != SCHEMA_VERSION.split(".")[0]:
+        raise DataError(
+            f"{source}: schema_version {version or '(missing)'} is not supported; "
+            f"this surgcli reads {SCHEMA_VERSION.split('.')[0]}.x"
+        )
+
+
+def guess_kind(columns: Iterable[str]) -> str | None:
+    """Kind of a table without metadata, from its columns."""
+    cols = set(columns)
+    if {"label", "start", "stop"} <= cols and "demo" in cols:
+        return "segments"
+    if {"object", "qw"} <= cols:
+        return "objects"
+    if {"left", "right", "frame"} <= cols:
+        return "frames"
+    if {"demo", "frame", "t"} <= cols:
+        return "demonstrations"
+    return None
+
+
+# --- validation ---------------------------------------------------------------
+
+def validate_arrow(table: pa.Table, kind: str, source: object = "<table>") -> pa.Table:
+    """Check required columns and types of an Arrow table; return it cast to the schema.
+
+    Raises
+    ------
+    DataError
+        Naming the first missing or mistyped column.
+    """
+    import pyarrow as pa
+
+    names = table.column_names
+    for col, want in _REQUIRED[kind].items():
+        if col not in names:
+            raise DataError(f"{source}: {kind} table has no column {col!r} (expected {want})")
+    arrays = []
+    fields = []
+    for i, name in enumerate(names):
+        arr = table.column(i)
+        want = column_type(kind, name)
+        if want is not None:
+            if not _arrow_matches(arr.type, want):
+                raise DataError(f"{source}: column {name!r} should be {want}, found {arr.type}")
+            target = _arrow_type(want)
+            if arr.type != target:
+                arr = arr.cast(target)
+        arrays.append(arr)
+        fields.append(pa.field(name, arr.type))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=table.schema.metadata))
+
+
+def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> None:
+    """Check the row-level rules of a table of ``kind`` (pandas form).
+
+    demonstrations
+        rows of one demo are contiguous; ``t`` finite and strictly increasing
+        and ``frame`` strictly increasing within each demo; quaternions unit.
+    segments
+        ``0 <= start < stop``; segments of a demo (and arm) sorted and not
+        overlapping.
+
+    Raises
+    ------
+    DataError
+        Naming the demo, row and column at fault.
+    """
+    import numpy as np
+
+    if len(df) == 0:
+        return
+    demo = df["demo"].to_numpy()
+    if any(v is None or (isinstance(v, float) and v != v) for v in demo[:: max(1, len(demo) // 1000)]) \
+            or df["demo"].isna().any():
+        raise DataError(f"{source}: column 'demo' has null values")
+    change = np.flatnonzero(demo[1:] != demo[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    firsts = demo[starts]
+    if len(set(firsts.tolist())) != len(firsts):
+        raise DataError(f"{source}: rows of a demo must be contiguous; demo {_dup(firsts)!r} appears in several runs")
+    if kind == "demonstrations":
+        t = df["t"].to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(t))
+        if bad.size:
+            raise DataError(f"{source}: row {bad[0]}: column 't' is {t[bad[0]]} (expected a finite time in s)")
+        same = np.ones(len(t) - 1, dtype=bool)
+        same[change - 1] = False
+        dt = np.diff(t)
+        bad = np.flatnonzero(same & (dt <= 0))
+        if bad.size:
+            r = bad[0] + 1
+            raise DataError(f"{source}: demo {demo[r]!r} row {r}: 't' is not strictly increasing "
+                            f"({t[r - 1]!r} then {t[r]!r})")
+        fr = df["frame"].to_numpy()
+        bad = np.flatnonzero(same & (np.diff(fr) <= 0))
+        if bad.size:
+            r = bad[0] + 1
+            raise DataError(f"{source}: demo {demo[r]!r} row {r}: 'frame' is not strictly increasing")
+        for arm in arms(df.columns):
+            for sp in (False, True):
+                qc = pose_columns(arm, setpoint=sp)[3:]
+                if not all(c in df.columns for c in qc):
+                    continue
+                q = df[qc].to_numpy(dtype=float)
+                n = np.linalg.norm(q, axis=1)
+                bad = np.flatnonzero(np.isfinite(n) & (np.abs(n - 1.0) > 1e-3))
+                if bad.size:
+                    raise DataError(f"{source}: row {bad[0]}: quaternion {', '.join(qc)} has norm "
+                                    f"{n[bad[0]]:.6g} (expected a unit quaternion)")
+    elif kind == "segments":
+        start = df["start"].to_numpy()
+        stop = df["stop"].to_numpy()
+        bad = np.flatnonzero((start < 0) | (stop <= start))
+        if bad.size:
+            r = bad[0]
+            raise DataError(f"{source}: segment row {r} (demo {demo[r]!r}): start {start[r]} and stop "
+                            f"{stop[r]} (expected 0 <= start < stop, stop exclusive)")
+        key = demo if "arm" not in df.columns else np.array(
+            [f"{d}\x00{a}" for d, a in zip(demo, df["arm"].astype(str), strict=True)], dtype=object)
+        order = np.lexsort((start, key))
+        ks, ss, es = key[order], start[order], stop[order]
+        same = ks[1:] == ks[:-1]
+        bad = np.flatnonzero(same & (ss[1:] < es[:-1]))
+        if bad.size:
+            r = order[bad[0] + 1]
+            raise DataError(f"{source}: segment row {r} (demo {demo[r]!r}) overlaps the previous segment "
+                            f"(start {start[r]} < stop {es[bad[0]]})")
+
+
+def _dup(values: Any) -> Any:
+    seen = set()
+    for v in values:
+        if v in seen:
+            return v
+        seen.add(v)
+    return None
+
+
+def complete_segments(df: pd.DataFrame, demos: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Derive the optional segment columns a foreign table may lack.
+
+    ``index`` (per demo, in order of ``start``), ``method`` (``"unknown"``) and,
+    when the demonstrations are given, ``t_start``/``t_stop`` from their ``t``
+    (``t_stop`` is the time of the last frame of the segment plus one sample,
+    or of frame ``stop`` where it exists). Without demonstrations, missing times
+    are null.
+    """
+    import numpy as np
+    import pandas as pd
+
+    out = df.copy()
+    if "index" not in out.columns:
+        out["index"] = out.groupby("demo", sort=False).cumcount().astype("int64")
+    if "method" not in out.columns:
+        out["method"] = "unknown"
+    if demos is not None and ("t_start" not in out.columns or out["t_start"].isna().any()):
+        t_start = np.full(len(out), np.nan)
+        t_stop = np.full(len(out), np.nan)
+        for d, rows in out.groupby("demo", sort=False).indices.items():
+            sel = demos["demo"].to_numpy() == d
+            fr = demos["frame"].to_numpy()[sel]
+            t = demos["t"].to_numpy(dtype=float)[sel]
+            if len(t) == 0:
+                continue
+            dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+            s = out["start"].to_numpy()[rows]
+            e = out["stop"].to_numpy()[rows]
+            i0 = np.clip(np.searchsorted(fr, s), 0, len(t) - 1)
+            i1 = np.searchsorted(fr, e)
+            t_start[rows] = t[i0]
+            t_stop[rows] = np.where(i1 < len(t), t[np.clip(i1, 0, len(t) - 1)], t[-1] + dt)
+        out["t_start"] = t_start
+        out["t_stop"] = t_stop
+    for c in ("t_start", "t_stop"):
+        if c not in out.columns:
+            out[c] = pd.Series(np.full(len(out), np.nan))
+    cols = ["demo", "index", "label", "start", "stop", "t_start", "t_stop", "method"]
+    rest = [c for c in out.columns if c not in cols]
+    return out[cols + rest]
+
+
+# --- reading and writing ------------------------------------------------------
+
+@dataclass
+class Table:
+    """A schema table: its rows as a DataFrame and its ``surgcli`` metadata."""
+
+    df: pd.DataFrame
+    meta: dict[str, Any]
+
+    @property
+    def kind(self) -> str:
+        return str(self.meta["kind"])
+
+
+def read_arrow(path: str | os.PathLike[str]) -> tuple[pa.Table, dict[str, Any]]:
+    """Read a Parquet file (or ``-``) without converting it; return table and metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from surgcli.io import is_stdio, read_input_bytes
+
+    src = "<stdin>" if is_stdio(path) else str(path)
+    if not is_stdio(path) and os.path.isdir(path):
+        from surgcli import partitioned
+
+        return partitioned.read_dataset(path)
+    fh = read_input_bytes(path)
+    try:
+        table = pq.read_table(fh)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+    finally:
+        fh.close()
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    if raw is None:
+        meta: dict[str, Any] = {}
+    else:
+        try:
+            meta = json.loads(raw)
+        except json.JSONDecodeError:
+            raise DataError(f"{src}: the 'surgcli' metadata is not valid JSON") from None
+    return table, meta
+
+
+def read_table(path: str | os.PathLike[str], kind: str | Iterable[str] | None = None) -> Table:
+    """Read and validate a schema table.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A Parquet file, a partitioned dataset folder, or ``-`` for stdin.
+    kind : str or iterable of str, optional
+        Kind(s) the caller accepts; ``None`` accepts any.
+
+    Returns
+    -------
+    Table
+        The rows (pandas) and metadata. A table without metadata gets
+        metadata for the current version and the kind guessed from its columns;
+        a segments table gets its derived columns.
+
+    Raises
+    ------
+    DataError
+        Unknown schema major version, wrong kind, missing or mistyped column,
+        or a row-level rule broken (see :func:`validate_frame`).
+    """
+    src = "<stdin>" if str(path) == "-" else str(path)
+    table, meta = read_arrow(path)
+    if not meta:
+        guessed = guess_kind(table.column_names)
+        if guessed is None:
+            raise DataError(f"{src}: not a surgcli table (no 'surgcli' metadata, and the columns "
+                            f"{', '.join(table.column_names[:8])} match no documented kind)")
+        meta = new_metadata(guessed)
+    check_version(meta, src)
+    k = meta.get("kind")
+    if k not in KINDS:
+        raise DataError(f"{src}: unknown table kind {k!r}")
+    wanted = [kind] if isinstance(kind, str) else (list(kind) if kind is not None else None)
+    if wanted is not None and k not in wanted:
+        raise DataError(f"{src}: expected a {' or '.join(wanted)} table, found {k}")
+    table = validate_arrow(table, k, src)
+    df = table.to_pandas()
+    validate_frame(df, k, src)
+    if k == "segments":
+        df = complete_segments(df)
+    return Table(df=df, meta=meta)
+
+
+def to_arrow(df: pd.DataFrame, meta: dict[str, Any], source: object = "<output>") -> pa.Table:
+    """Validate ``df`` against ``meta['kind']`` and convert it to Arrow with metadata."""
+    import pyarrow as pa
+
+    kind = meta["kind"]
+    if kind == "segments":
+        df = complete_segments(df)
+    validate_frame(df, kind, source)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    table = validate_arrow(table, kind, source)
+    md = {k: v for k, v in (table.schema.metadata or {}).items() if k != b"pandas"}
+    md[META_KEY] = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    return table.replace_schema_metadata(md)
+
+
+def write_table(df: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    """Validate and write a schema table atomically.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The rows.
+    meta : dict
+        Metadata; must hold ``kind``. ``schema_version`` is set to this release's.
+    path : str or path-like
+        Destination ``.parquet`` file, ``-`` for stdout, or a folder ending in
+        ``/`` for a Hive-partitioned dataset (one partition per demo).
+    """
+    import pyarrow.parquet as pq
+
+    from surgcli.io import atomic_output
+
+    meta = {**meta, "schema_version": SCHEMA_VERSION}
+    if str(path).endswith(os.sep) or (os.path.isdir(path) and str(path) != "-"):
+        from surgcli import partitioned
+
+        partitioned.write_dataset(df, meta, path)
+        return
+    table = to_arrow(df, meta, path)
+    with atomic_output(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+
+
+def _json_default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def require_columns(df: pd.DataFrame, columns: Iterable[str], source: object, why: str = "") -> None:
+    """Raise :class:`UsageError` naming the first of ``columns`` that ``df`` lacks."""
+    for c in columns:
+        if c not in df.columns:
+            extra = f" ({why})" if why else ""
+            raise UsageError(f"{source}: no column {c!r}{extra}; found {', '.join(map(str, df.columns[:12]))}")
