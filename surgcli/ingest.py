@@ -98,7 +98,7 @@ def assemble(demos: Iterable[Demo], fmt: Format, sources: Sequence[str | Path],
         raise DataError("no demonstrations were read")
     df = pd.concat(frames, ignore_index=True, sort=False) if len(frames) > 1 else frames[0].reset_index(drop=True)
     meta = new_metadata(
-        "demonstrations",
+        getattr(fmt, "kind", "demonstrations"),
         source=fmt.source_metadata([Path(s) for s in sources], options),
         rate_hz=rates.pop() if len(rates) == 1 else None,
         arms=arms_meta,

@@ -83,6 +83,8 @@ class Format(ABC):
 
     name: ClassVar[str]
     description: ClassVar[str]
+    #: Kind of table the format produces (``demonstrations``; ``frames`` for image streams).
+    kind: ClassVar[str] = "demonstrations"
 
     @abstractmethod
     def detect(self, path: Path) -> bool:

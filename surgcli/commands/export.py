@@ -1,0 +1,45 @@
+"""``surg export``: action libraries between JSON and Parquet; demonstrations as LeRobot datasets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from surgcli.commands._common import handle_errors
+
+
+@handle_errors
+def export_cli(
+    source: str = typer.Argument(..., help="An action library (.json/.parquet) or a demonstrations table."),
+    output: str = typer.Option(..., "-o", "--output",
+                               help="OUT.json or OUT.parquet for a library; a folder for a LeRobot dataset."),
+    format: str | None = typer.Option(None, "--format",
+                                      help="lerobot-v2.1 or lerobot-v3.0 for a demonstrations table; "
+                                           "for a library the output suffix decides."),
+    segments: Path | None = typer.Option(None, "--segments", help="Segments table: subtasks (LeRobot)."),
+    frames: Path | None = typer.Option(None, "--frames", help="Frames table: video (LeRobot)."),
+    fps: float | None = typer.Option(None, "--fps", help="Resample each episode onto this rate (LeRobot)."),
+    state: str | None = typer.Option(None, "--state", help="Comma-separated state columns (LeRobot)."),
+    action: str | None = typer.Option(None, "--action",
+                                      help="setpoint, next-state, delta, or comma-separated columns (LeRobot)."),
+    robot_type: str | None = typer.Option(None, "--robot-type", help="robot_type in meta/info.json (LeRobot)."),
+    keyframe_interval: int | None = typer.Option(None, "--keyframe-interval",
+                                                 help="Video keyframe interval, frames (LeRobot)."),
+) -> None:
+    """Convert an action library (JSON <-> Parquet, lossless) or export demonstrations as LeRobot."""
+    from surgcli.errors import UsageError
+
+    if format is None or format in ("json", "parquet"):
+        from surgcli import library
+
+        library.convert_library(source, output)  # type: ignore[attr-defined]
+        return
+    if format in ("lerobot-v2.1", "lerobot-v3.0"):
+        from surgcli import lerobot  # type: ignore[attr-defined]
+
+        lerobot.export_lerobot(  # type: ignore[attr-defined]
+            source, output, version=format.split("-v")[1], segments=segments, frames=frames, fps=fps,
+            state=state, action=action, robot_type=robot_type, keyframe_interval=keyframe_interval)
+        return
+    raise UsageError(f"--format: expected lerobot-v2.1, lerobot-v3.0, json or parquet, got {format!r}")

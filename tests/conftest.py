@@ -1,0 +1,52 @@
+"""Shared fixtures: where the real data lives, and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _shared_data() -> Path:
+    env = os.environ.get("SURG_SHARED_DATA")
+    if env:
+        return Path(env)
+    for base in (REPO.parent, REPO.parent.parent):
+        p = base / "shared" / "data"
+        if p.is_dir():
+            return p
+    return REPO.parent / "shared" / "data"
+
+
+SHARED = _shared_data()
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data`` (real recordings); tests using it skip where it is absent."""
+    if not SHARED.is_dir():
+        pytest.skip(f"real data folder {SHARED} is absent (a fresh clone); CI provides it")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def jigsaws_root(shared_data: Path) -> Path:
+    p = shared_data / "jigsaws"
+    if not p.is_dir():
+        pytest.skip(f"{p} is absent")
+    return p
+
+
+@pytest.fixture()
+def runner():
+    from typer.testing import CliRunner
+
+    return CliRunner()
+
+
+@pytest.fixture(scope="session")
+def sample_data() -> Path:
+    return REPO / "sample_data"
