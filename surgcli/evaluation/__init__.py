@@ -1,0 +1,2 @@
+"""Scores the field reports: segmentation metrics (:mod:`.segments`) and trial
+metrics — repeatability, tracking, insertion, skills (:mod:`.trials`)."""
