@@ -1,0 +1,128 @@
+"""`surg ingest` and `surg info` through the CLI, checked via the library."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from surgcli.cli import app
+from surgcli.schema import read_table
+
+
+def test_ingest_sample_and_info(runner, sample_data: Path, tmp_path: Path):
+    out = tmp_path / "demos.parquet"
+    r = runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    t = read_table(out, kind="demonstrations")
+    assert t.df["demo"].nunique() == 4
+    r = runner.invoke(app, ["info", str(out), "--json"])
+    assert r.exit_code == 0
+    info = json.loads(r.stdout)
+    assert info["demos"] == 4 and info["rate_hz"] == 30.0 and info["samples"] == len(t.df)
+    assert set(info["arms"]) == {"mtml", "mtmr", "psml", "psmr"}
+    assert sum(info["gesture_frames"].values()) == int(t.df["gesture"].notna().sum())
+
+
+def test_ingest_to_stdout_is_parquet(runner, sample_data: Path):
+    r = runner.invoke(app, ["ingest", str(sample_data / "jigsaws" / "Suturing"), "-o", "-"])
+    assert r.exit_code == 0
+    table = pq.read_table(io.BytesIO(r.stdout_bytes))
+    assert b"surgcli" in table.schema.metadata and table.num_rows == 1200
+
+
+def test_info_reads_stdin(runner, sample_data: Path, tmp_path: Path):
+    out = tmp_path / "d.parquet"
+    runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
+    r = runner.invoke(app, ["info", "-", "--json"], input=out.read_bytes())
+    assert r.exit_code == 0 and json.loads(r.stdout)["demos"] == 4
+
+
+def _trial_copy(sample_data: Path, tmp_path: Path) -> Path:
+    root = tmp_path / "jig"
+    shutil.copytree(sample_data / "jigsaws", root)
+    return root / "Suturing"
+
+
+BAD_CASES = {
+    "wrong column count": ("kin", lambda s: s.replace(s.splitlines()[3], " ".join(s.splitlines()[3].split()[:75]), 1),
+                           "Suturing_B001.txt:4: expected 76 columns, found 75"),
+    "non-number": ("kin", lambda s: s.replace(s.split()[5], "abc", 1), "expected a number, found 'abc'"),
+    "empty file": ("kin", lambda s: "", "empty kinematics file"),
+    "NaN": ("kin", lambda s: s.replace(s.split()[0], "nan", 1), "expected a finite number"),
+    "bad transcription line": ("tr", lambda s: s + "12 x G1\r\n", "expected 'start end Gk'"),
+    "end before start": ("tr", lambda s: "30 20 G1\r\n", "end 20 before start 30"),
+    "range past the end": ("tr", lambda s: s + "299 400 G2\r\n", "goes past the last frame 300"),
+    "overlap": ("tr", lambda s: s + "10 20 G2\r\n", "overlaps the previous range"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CASES))
+def test_bad_input_exit_1_one_line_no_output(runner, sample_data: Path, tmp_path: Path, case: str):
+    which, mutate, message = BAD_CASES[case]
+    task = _trial_copy(sample_data, tmp_path)
+    f = (task / "kinematics" / "AllGestures" / "Suturing_B001.txt") if which == "kin" \
+        else (task / "transcriptions" / "Suturing_B001.txt")
+    f.write_text(mutate(f.read_text()), newline="")
+    out = tmp_path / "out.parquet"
+    r = runner.invoke(app, ["ingest", str(task), "-o", str(out)])
+    assert r.exit_code == 1, r.output
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("surg: error:")]
+    assert len(errors) == 1 and message in errors[0], r.stderr
+    assert "Traceback" not in r.output + r.stderr
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".tmp"] == []
+
+
+def test_lenient_reports_counts(runner, sample_data: Path, tmp_path: Path):
+    task = _trial_copy(sample_data, tmp_path)
+    f = task / "transcriptions" / "Suturing_B001.txt"
+    f.write_text(f.read_text() + "299 400 G2\r\n", newline="")
+    out = tmp_path / "out.parquet"
+    r = runner.invoke(app, ["ingest", str(task), "--lenient", "-o", str(out)])
+    assert r.exit_code == 0 and out.exists()
+    assert "clipped or skipped 1 transcription lines" in r.stderr
+
+
+def test_existing_output_untouched_on_failure(runner, sample_data: Path, tmp_path: Path):
+    task = _trial_copy(sample_data, tmp_path)
+    out = tmp_path / "out.parquet"
+    out.write_bytes(b"previous")
+    (task / "kinematics" / "AllGestures" / "Suturing_B001.txt").write_text("")
+    r = runner.invoke(app, ["ingest", str(task), "-o", str(out)])
+    assert r.exit_code == 1 and out.read_bytes() == b"previous"
+
+
+@pytest.mark.parametrize("args, code, message", [
+    (["ingest", "/nonexistent/x"], 2, "no such file or folder"),
+    (["ingest", "{tmp}", "--format", "nope"], 2, "unknown format 'nope'"),
+    (["ingest", "{tmp}"], 2, "format not recognised"),
+    (["info", "/nonexistent.parquet"], 2, "no such file"),
+])
+def test_usage_errors_exit_2(runner, tmp_path: Path, args, code, message):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    r = runner.invoke(app, args)
+    assert r.exit_code == code, r.output
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_unknown_option_is_usage_error(runner):
+    assert runner.invoke(app, ["ingest", "--no-such-option"]).exit_code == 2
+
+
+def test_help_does_not_import_heavy_modules():
+    code = ("import sys; import surgcli.cli; "
+            "print(','.join(m for m in ('pandas','pyarrow','scipy','cv2','shapely','matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == ""
+
+
+def test_python_dash_m_works():
+    r = subprocess.run([sys.executable, "-m", "surgcli", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("surg ")

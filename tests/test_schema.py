@@ -1,0 +1,139 @@
+"""Schema v1: validation on read and write, metadata, foreign tables."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from surgcli.errors import DataError
+from surgcli.schema import (
+    SCHEMA_VERSION,
+    arms,
+    new_metadata,
+    pose_columns,
+    read_table,
+    write_table,
+)
+
+
+def demos_df(n: int = 5) -> pd.DataFrame:
+    return pd.DataFrame({
+        "demo": ["a"] * n, "frame": np.arange(n), "t": np.arange(n) / 10.0,
+        "psm1_x": np.linspace(0, 1, n), "psm1_y": 0.0, "psm1_z": 0.0,
+        "psm1_qx": 0.0, "psm1_qy": 0.0, "psm1_qz": 0.0, "psm1_qw": 1.0,
+        "gesture": ["G1"] * n,
+    })
+
+
+def test_roundtrip_keeps_values_and_metadata(tmp_path):
+    df = demos_df()
+    p = tmp_path / "d.parquet"
+    write_table(df, new_metadata("demonstrations", rate_hz=10.0), p)
+    t = read_table(p, kind="demonstrations")
+    pd.testing.assert_frame_equal(t.df, df, check_dtype=False)
+    assert t.meta["schema_version"] == SCHEMA_VERSION and t.meta["rate_hz"] == 10.0
+
+
+def test_arms_and_pose_columns():
+    assert arms(["demo", "t", "psm1_x", "psm1_qw", "state_0", "ecm_x", "action_1"]) == ["psm1", "ecm"]
+    assert pose_columns("psm2", setpoint=True)[0] == "psm2_sp_x"
+
+
+def test_foreign_table_without_metadata_is_accepted(tmp_path):
+    p = tmp_path / "foreign.parquet"
+    demos_df().to_parquet(p)  # pandas, no surgcli metadata
+    assert read_table(p).kind == "demonstrations"
+    seg = pd.DataFrame({"demo": ["a", "a"], "label": ["G1", "G2"], "start": [0, 3], "stop": [3, 5]})
+    seg.to_parquet(tmp_path / "s.parquet")
+    t = read_table(tmp_path / "s.parquet", kind="segments")
+    assert t.df["index"].tolist() == [0, 1] and t.df["method"].tolist() == ["unknown"] * 2
+
+
+def _write_raw(df: pd.DataFrame, path, meta: dict | None) -> None:
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if meta is not None:
+        table = table.replace_schema_metadata({b"surgcli": json.dumps(meta).encode()})
+    pq.write_table(table, path)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda d: d.drop(columns=["t"]), "no column 't'"),
+    (lambda d: d.assign(frame=["x"] * len(d)), "column 'frame' should be int64"),
+    (lambda d: d.assign(t=[0.0, 0.1, 0.1, 0.3, 0.4]), "'t' is not strictly increasing"),
+    (lambda d: d.assign(t=[0.0, 0.1, np.nan, 0.3, 0.4]), "column 't' is nan"),
+    (lambda d: d.assign(psm1_qw=2.0), "expected a unit quaternion"),
+])
+def test_bad_tables_are_refused_with_the_column(tmp_path, mutate, message):
+    p = tmp_path / "bad.parquet"
+    _write_raw(mutate(demos_df()), p, new_metadata("demonstrations"))
+    with pytest.raises(DataError, match=message):
+        read_table(p)
+
+
+def test_unknown_major_version_refused(tmp_path):
+    p = tmp_path / "v2.parquet"
+    _write_raw(demos_df(), p, {"schema_version": "2.0", "kind": "demonstrations"})
+    with pytest.raises(DataError, match="schema_version 2.0 is not supported"):
+        read_table(p)
+
+
+def test_newer_minor_accepted(tmp_path):
+    p = tmp_path / "v11.parquet"
+    _write_raw(demos_df(), p, {"schema_version": "1.7", "kind": "demonstrations"})
+    assert read_table(p).kind == "demonstrations"
+
+
+def test_wrong_kind_refused(tmp_path):
+    p = tmp_path / "d.parquet"
+    write_table(demos_df(), new_metadata("demonstrations"), p)
+    with pytest.raises(DataError, match="expected a segments table, found demonstrations"):
+        read_table(p, kind="segments")
+
+
+def test_non_contiguous_demo_refused(tmp_path):
+    df = pd.concat([demos_df().assign(demo="a"), demos_df().assign(demo="b"), demos_df().assign(demo="a")])
+    with pytest.raises(DataError, match="contiguous"):
+        write_table(df, new_metadata("demonstrations"), tmp_path / "x.parquet")
+    assert not (tmp_path / "x.parquet").exists()
+
+
+@pytest.mark.parametrize("start, stop, message", [
+    ([0, 2], [3, 5], "overlaps"),
+    ([3], [3], "expected 0 <= start < stop"),
+    ([-1], [2], "expected 0 <= start < stop"),
+])
+def test_bad_segments(tmp_path, start, stop, message):
+    seg = pd.DataFrame({"demo": ["a"] * len(start), "label": ["G"] * len(start), "start": start, "stop": stop})
+    with pytest.raises(DataError, match=message):
+        write_table(seg, new_metadata("segments"), tmp_path / "s.parquet")
+
+
+def test_segments_times_derived_from_demos():
+    from surgcli.schema import complete_segments
+
+    seg = pd.DataFrame({"demo": ["a"], "label": ["G1"], "start": [1], "stop": [5]})
+    out = complete_segments(seg, demos_df())
+    assert out["t_start"].tolist() == [0.1]
+    assert out["t_stop"].tolist() == pytest.approx([0.5])  # one sample past the last frame
+
+
+def test_failed_write_leaves_existing_file(tmp_path):
+    p = tmp_path / "d.parquet"
+    write_table(demos_df(), new_metadata("demonstrations"), p)
+    before = p.read_bytes()
+    with pytest.raises(DataError):
+        write_table(demos_df().assign(psm1_qw=3.0), new_metadata("demonstrations"), p)
+    assert p.read_bytes() == before
+    assert [f.name for f in tmp_path.iterdir()] == ["d.parquet"]
+
+
+def test_not_parquet(tmp_path):
+    p = tmp_path / "x.parquet"
+    p.write_text("hello")
+    with pytest.raises(DataError, match="not a readable Parquet file"):
+        read_table(p)
