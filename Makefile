@@ -23,6 +23,10 @@ demo: $(VENV)/.installed
 	@mkdir -p $(OUT)
 	$(SURG) ingest $(SAMPLE)/jigsaws -o $(OUT)/demos.parquet
 	$(SURG) info $(OUT)/demos.parquet
+	$(SURG) ingest $(SAMPLE)/dvrk_csv/PSM1-measured_cp.csv $(SAMPLE)/dvrk_csv/PSM1-setpoint_cp.csv \
+	    $(SAMPLE)/dvrk_csv/PSM1_jaw_measured_js.csv -o $(OUT)/dvrk.parquet
+	$(SURG) ingest $(SAMPLE)/dvrk_csv/custom.csv --column-map $(SAMPLE)/dvrk_csv/custom.map.json -o $(OUT)/custom.parquet
+	$(SURG) info $(OUT)/dvrk.parquet
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -n 2 tests

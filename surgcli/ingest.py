@@ -14,7 +14,7 @@ from typing import Any
 from surgcli import formats
 from surgcli.errors import DataError, UsageError
 from surgcli.formats.base import Demo, Format, Item, ReadOptions
-from surgcli.schema import Table, arms, new_metadata
+from surgcli.schema import Table, arm_field_order, arm_of_column, arms, new_metadata
 
 log = logging.getLogger("surgcli")
 
@@ -64,7 +64,10 @@ def demo_frame(demo: Demo) -> Any:
     df.insert(0, "demo", demo.name)
     cols = list(df.columns)
     lead = [c for c in _LEAD if c in cols]
-    arm_cols = [c for a in arms(cols) for c in cols if c.startswith(a + "_")]
+    arm_cols = []
+    for a in arms(cols):
+        mine = [c for c in cols if (ac := arm_of_column(c)) is not None and ac[0] == a]
+        arm_cols.extend(sorted(mine, key=lambda c: arm_field_order(c[len(a) + 1:])))
     rest = [c for c in cols if c not in lead and c not in arm_cols]
     return df[lead + arm_cols + rest]
 

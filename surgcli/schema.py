@@ -96,6 +96,23 @@ def arms(columns: Iterable[str]) -> list[str]:
     return seen
 
 
+def arm_field_order(field: str) -> tuple[int, int, int]:
+    """Sort key of an arm field in canonical column order.
+
+    Measured pose, velocities, jaw, joints, joint velocities and efforts, then
+    the setpoint counterparts in the same order.
+    """
+    sp = 1 if field.startswith("sp_") else 0
+    f = field[3:] if sp else field
+    names = list(ARM_FIELDS)
+    if f in names:
+        return (sp, names.index(f), 0)
+    m = re.fullmatch(r"(j|jv|jf)([0-9]+)", f)
+    if m:
+        return (sp, len(names) + ("j", "jv", "jf").index(m[1]), int(m[2]))
+    return (sp, 99, 0)
+
+
 def arm_of_column(column: str) -> tuple[str, str] | None:
     """Split an arm column into ``(arm, field)``, or ``None`` if it is not one."""
     m = _ARM_COLUMN.match(column)
