@@ -21,7 +21,12 @@ def _check_shape(name: str, a: NDArray[np.generic], tail: tuple[int, ...]) -> No
 
 
 def nearest_rotation(matrices: FloatArray) -> FloatArray:
-    """Project matrices onto the nearest rotation (Frobenius norm, via SVD).
+    """Project matrices onto the nearest rotation (Frobenius norm).
+
+    Uses Newton's polar iteration ``R <- (R + R^-T) / 2`` (with the inverse
+    transpose from cofactors), which converges quadratically for matrices near a
+    rotation, as measured kinematics are; matrices it does not settle within a
+    few steps (far from a rotation, or a reflection) go through the SVD.
 
     Parameters
     ----------
@@ -34,11 +39,26 @@ def nearest_rotation(matrices: FloatArray) -> FloatArray:
     """
     m = np.asarray(matrices, dtype=float)
     _check_shape("matrices", m, (3, 3))
-    u, _, vt = np.linalg.svd(m)
-    d = np.sign(np.linalg.det(u @ vt))
-    d[d == 0] = 1.0
-    u[:, :, 2] *= d[:, None]
-    return u @ vt
+    r = m.copy()
+    for _ in range(6):
+        cof = np.stack([np.cross(r[:, 1], r[:, 2]), np.cross(r[:, 2], r[:, 0]), np.cross(r[:, 0], r[:, 1])], axis=1)
+        det = np.einsum("ij,ij->i", r[:, 0], cof[:, 0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nxt = 0.5 * (r + cof / det[:, None, None])
+        step = np.abs(nxt - r).max(axis=(1, 2))
+        r = nxt
+        if np.all(step < 1e-15):
+            break
+    bad = ~(np.isfinite(r).all(axis=(1, 2)))
+    err = np.abs(r @ r.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+    bad |= ~(err < 1e-12) | (np.linalg.det(r) <= 0)
+    if bad.any():
+        u, _, vt = np.linalg.svd(m[bad])
+        d = np.sign(np.linalg.det(u @ vt))
+        d[d == 0] = 1.0
+        u[:, :, 2] *= d[:, None]
+        r[bad] = u @ vt
+    return r
 
 
 def quat_from_matrix(matrices: FloatArray) -> FloatArray:

@@ -28,6 +28,8 @@ SHARED = _shared_data()
 def shared_data() -> Path:
     """``../shared/data`` (real recordings); tests using it skip where it is absent."""
     if not SHARED.is_dir():
+        if os.environ.get("SURG_REQUIRE_SHARED_DATA"):
+            pytest.fail(f"real data folder {SHARED} is absent, and SURG_REQUIRE_SHARED_DATA is set (CI)")
         pytest.skip(f"real data folder {SHARED} is absent (a fresh clone); CI provides it")
     return SHARED
 

@@ -14,6 +14,7 @@ angular velocity (rad/s) and the gripper angle (rad). Arms become ``mtml``,
 
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path
 from typing import Any
@@ -80,18 +81,15 @@ def parse_kinematics(raw: bytes, path: object, lenient: bool = False) -> tuple[n
     """
     if not raw.strip():
         raise DataError(f"{path}: empty kinematics file (expected {N_COLUMNS} numbers per line)")
+    try:  # fast path: numpy's C parser; any irregularity falls through to the diagnosis below
+        data = np.loadtxt(io.BytesIO(raw), dtype=np.float64, ndmin=2)
+        if data.shape[1] == N_COLUMNS and np.isfinite(data).all():
+            return data, 0
+    except ValueError:
+        pass
     lines = raw.split(b"\n")
     if lines and not lines[-1].strip():
         lines = lines[:-1]
-    tokens = raw.split()
-    if len(tokens) == N_COLUMNS * len(lines):
-        try:
-            data = np.array(tokens, dtype=np.float64).reshape(len(lines), N_COLUMNS)
-            counts_ok = all(len(ln.split()) == N_COLUMNS for ln in lines)
-        except ValueError:
-            counts_ok = False
-        if counts_ok and np.isfinite(data).all():
-            return data, 0
     # slow path: find and report (or skip) the bad lines
     rows: list[np.ndarray] = []
     skipped = 0
