@@ -1,0 +1,49 @@
+"""The README's tour is true: every `surg` command in its shell blocks runs on sample_data/.
+
+Commands run in order, in a scratch copy of the repository layout (sample_data/ linked,
+out/ fresh), through the installed console script, as a user would type them.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def readme_commands() -> list[str]:
+    text = (REPO / "README.md").read_text()
+    cmds: list[str] = []
+    for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
+        joined = re.sub(r"\\\n\s*", " ", block)
+        for line in joined.splitlines():
+            line = line.split("  #")[0].split(" # ")[0].strip()
+            if line.startswith("surg "):
+                cmds.append(line)
+    return cmds
+
+
+def test_readme_has_a_tour():
+    assert len(readme_commands()) >= 5
+
+
+def test_readme_commands_run(tmp_path: Path):
+    (tmp_path / "sample_data").symlink_to(REPO / "sample_data")
+    (tmp_path / "out").mkdir()
+    surg = shutil.which("surg", path=str(Path(sys.executable).parent)) or "surg"
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    for cmd in readme_commands():
+        args = shlex.split(cmd)
+        if "|" in args or ">" in args:
+            r = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True)
+        else:
+            r = subprocess.run([surg, *args[1:]], cwd=tmp_path, env=env, capture_output=True, text=True)
+        assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-2000:]}"
