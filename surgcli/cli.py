@@ -62,6 +62,14 @@ def _register() -> None:
 _register()
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    # turn SIGTERM into an exception so atomic outputs remove their temporary files
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
     """Entry point of the ``surg`` console script."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
     app()
