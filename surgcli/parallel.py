@@ -1,0 +1,369 @@
+"""One executor for per-item work: in-process, local processes, or a Dask cluster.
+
+Every command that works item by item (a recording, an episode, a demo, a batch
+of frames) sends its items through :func:`map_items` (or :func:`imap_items`),
+which gives results in input order whatever runs them:
+
+* ``jobs=1`` (the default): in this process, one item after another;
+* ``jobs=N``: ``N`` local worker processes (``jobs=0``: one per core), via
+  :class:`concurrent.futures.ProcessPoolExecutor`;
+* ``scheduler="tcp://host:8786"`` (or the ``SURG_SCHEDULER`` environment
+  variable): the tasks of a ``dask.distributed`` cluster (optional extra
+  ``surgcli[dask]``). Paths in the items must be reachable from the workers.
+
+``fn`` must be picklable (a module-level function, or a
+:func:`functools.partial` of one) and so must the items and results. An error
+names the item that failed. With ``keep_going=True`` a failed item is reported
+as a warning and skipped; the caller writes what succeeded and then calls
+:meth:`Results.check` (or :func:`check_failures`), which exits 1 naming the
+failures. Log records that ``fn`` emits on the ``surgcli`` logger in a worker
+are replayed in this process, in input order, so the notes are the same as
+with ``jobs=1``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+from surgcli.errors import DataError, SurgError, UsageError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+log = logging.getLogger("surgcli")
+
+SCHEDULER_ENV = "SURG_SCHEDULER"
+INSTALL_HINT = "install surgcli[dask] (pip install 'surgcli[dask]')"
+
+
+@dataclass(frozen=True)
+class Failure:
+    """An item that failed and was skipped (``keep_going``)."""
+
+    index: int
+    item: str
+    message: str
+
+
+class Results(list, Generic[R]):  # type: ignore[type-arg]
+    """Results in input order, without the items that failed; ``failures`` lists those."""
+
+    def __init__(self, values: Iterable[R] = (), failures: list[Failure] | None = None, total: int = 0) -> None:
+        super().__init__(values)
+        self.failures: list[Failure] = failures if failures is not None else []
+        self.total = total
+
+    def check(self, what: str = "items") -> None:
+        """Raise :class:`DataError` (exit 1) naming the failed items, if any."""
+        check_failures(self.failures, self.total, what)
+
+
+def check_failures(failures: list[Failure], total: int, what: str = "items") -> None:
+    """Raise one :class:`DataError` line naming every failed item (after ``--keep-going``)."""
+    if not failures:
+        return
+    names = ", ".join(f.item for f in failures[:10]) + (" …" if len(failures) > 10 else "")
+    raise DataError(f"{len(failures)} of {total} {what} failed and were skipped (--keep-going): {names}; "
+                    "the rest were written")
+
+
+def resolve_jobs(jobs: int | None) -> int:
+    """Number of worker processes for ``--jobs`` (``0``: every core available to this process)."""
+    if jobs is None:
+        return 1
+    if jobs < 0:
+        raise UsageError(f"--jobs: expected 0 (every core) or a positive number, got {jobs}")
+    if jobs == 0:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not on Linux
+            return max(1, os.cpu_count() or 1)
+    return jobs
+
+
+def resolve_scheduler(scheduler: str | None) -> str | None:
+    """The Dask scheduler address: ``scheduler``, else ``$SURG_SCHEDULER``, else ``None`` (local)."""
+    addr = scheduler if scheduler else os.environ.get(SCHEDULER_ENV) or None
+    return addr.strip() if addr else None
+
+
+def _message(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if isinstance(exc, SurgError) else f"{type(exc).__name__}: {text}"
+
+
+def item_error(exc: BaseException, name: str) -> SurgError:
+    """``exc`` as a one-line surgcli error naming the item (its exit code is kept)."""
+    msg = _message(exc)
+    where = msg.split(": ", 1)[0] if ": " in msg else ""
+    if name and name not in where:  # the message's location prefix does not name the item yet
+        msg = f"{name}: {msg}"
+    cls = type(exc) if isinstance(exc, SurgError) else DataError
+    try:
+        return cls(msg)
+    except Exception:  # a SurgError subclass with another signature
+        return DataError(msg)
+
+
+# --- the worker side ----------------------------------------------------------
+
+class _Capture(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.records: list[tuple[int, str]] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append((record.levelno, record.getMessage()))
+
+
+def run_captured(fn: Callable[[T], R], item: T) -> tuple[R, list[tuple[int, str]]]:
+    """Call ``fn(item)`` with the ``surgcli`` log records captured (runs in a worker)."""
+    logger = logging.getLogger("surgcli")
+    handler = _Capture()
+    old_level, old_propagate = logger.level, logger.propagate
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    try:
+        return fn(item), handler.records
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old_level)
+        logger.propagate = old_propagate
+
+
+def _replay(records: list[tuple[int, str]]) -> None:
+    for level, msg in records:
+        log.log(level, msg)
+
+
+# --- the driver side ----------------------------------------------------------
+
+class _Driver:
+    """Shared bookkeeping: ordered results, failures, progress."""
+
+    def __init__(self, total: int, keep_going: bool, describe: Callable[[Any], str],
+                 on_progress: Callable[[int, int], None] | None, failures: list[Failure]) -> None:
+        self.total = total
+        self.keep_going = keep_going
+        self.describe = describe
+        self.on_progress = on_progress
+        self.failures = failures
+        self.done = 0
+
+    def progress(self, done: int) -> None:
+        if done != self.done:
+            self.done = done
+            if self.on_progress is not None:
+                self.on_progress(done, self.total)
+
+    def failed(self, index: int, item: Any, exc: BaseException) -> None:
+        """Record a failure (keep_going) or raise it as a one-line error naming the item."""
+        name = _describe(self.describe, item, index)
+        err = item_error(exc, name)
+        if not self.keep_going:
+            raise err from None
+        log.warning(f"skipped {name}: {err}")
+        self.failures.append(Failure(index, name, str(err)))
+
+
+def _describe(describe: Callable[[Any], str], item: Any, index: int) -> str:
+    try:
+        return str(describe(item))
+    except Exception:
+        return f"item {index}"
+
+
+def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
+               keep_going: bool = False, describe: Callable[[T], str] = str,
+               on_progress: Callable[[int, int], None] | None = None,
+               failures: list[Failure] | None = None, window: int | None = None) -> Iterator[R]:
+    """Apply ``fn`` to each item and yield the results in input order, lazily.
+
+    At most ``window`` items are in flight at once (default: twice the
+    workers, at least 4), so memory holds at most that many results.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(item) -> result``; picklable when run in workers.
+    items : iterable
+        The work items (a list is best: its length gives the progress total).
+    jobs : int
+        Worker processes; 1 runs in this process, 0 uses every core. Ignored
+        with a scheduler.
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:8786``); default ``$SURG_SCHEDULER``.
+    keep_going : bool
+        Skip failed items (reported as warnings, appended to ``failures``)
+        instead of raising at the first.
+    describe : callable
+        Names an item in errors and warnings (default ``str``).
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after items complete (in this process).
+    failures : list, optional
+        Receives a :class:`Failure` per skipped item.
+
+    Raises
+    ------
+    SurgError
+        The first failure (without ``keep_going``), naming the item; its class
+        (exit code) is kept, other exceptions become :class:`DataError`.
+    UsageError
+        Bad ``jobs``; a scheduler without Dask installed ("install
+        surgcli[dask]"), or one that cannot be reached.
+    """
+    seq = items if isinstance(items, list | tuple) else list(items)
+    n = resolve_jobs(jobs)
+    address = resolve_scheduler(scheduler)
+    driver = _Driver(len(seq), keep_going, describe, on_progress, failures if failures is not None else [])
+    if address is not None:
+        yield from _run_dask(fn, seq, address, driver, window)
+    elif n == 1 or len(seq) <= 1:
+        yield from _run_serial(fn, seq, driver)
+    else:
+        yield from _run_pool(fn, seq, min(n, len(seq)), driver, window)
+
+
+def map_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
+              keep_going: bool = False, describe: Callable[[T], str] = str,
+              on_progress: Callable[[int, int], None] | None = None) -> Results[R]:
+    """Apply ``fn`` to each item; return the results in input order.
+
+    See :func:`imap_items` for the parameters. With ``keep_going`` the failed
+    items are left out of the list and named in ``Results.failures``; call
+    ``Results.check()`` once the rest is written.
+    """
+    seq = items if isinstance(items, list | tuple) else list(items)
+    failures: list[Failure] = []
+    values = list(imap_items(fn, seq, jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                             describe=describe, on_progress=on_progress, failures=failures))
+    return Results(values, failures, total=len(seq))
+
+
+def _run_serial(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], driver: _Driver) -> Iterator[R]:
+    for i, item in enumerate(seq):
+        try:
+            result = fn(item)
+        except (KeyboardInterrupt, SystemExit, GeneratorExit):
+            raise
+        except BaseException as exc:
+            driver.failed(i, item, exc)
+            driver.progress(i + 1)
+            continue
+        driver.progress(i + 1)
+        yield result
+
+
+def _pool_context() -> Any:
+    import multiprocessing as mp
+
+    try:
+        ctx = mp.get_context("forkserver")
+    except ValueError:  # pragma: no cover - platforms without forkserver
+        return mp.get_context()
+    ctx.set_forkserver_preload(["surgcli.parallel", "numpy", "pandas", "pyarrow"])
+    return ctx
+
+
+def _run_pool(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], workers: int, driver: _Driver,
+              window: int | None) -> Iterator[R]:
+    from concurrent.futures import Future, ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    limit = window or max(4, 2 * workers)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+    pending: deque[tuple[int, Future[Any]]] = deque()
+    finished = 0
+    nxt = 0
+    try:
+        while pending or nxt < len(seq):
+            while nxt < len(seq) and len(pending) < limit:
+                pending.append((nxt, pool.submit(run_captured, fn, seq[nxt])))
+                nxt += 1
+            i, fut = pending.popleft()
+            try:
+                result, records = fut.result()
+            except BrokenProcessPool:
+                raise DataError(f"{_describe(driver.describe, seq[i], i)}: a worker process died "
+                                "(out of memory, or killed); rerun with fewer --jobs") from None
+            except BaseException as exc:
+                finished += 1
+                driver.failed(i, seq[i], exc)
+                driver.progress(finished + sum(f.done() for _, f in pending))
+                continue
+            finished += 1
+            _replay(records)
+            driver.progress(finished + sum(f.done() for _, f in pending))
+            yield result
+    finally:
+        for _, f in pending:
+            f.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def connect(address: str) -> Any:
+    """A ``distributed.Client`` connected to ``address``.
+
+    Raises
+    ------
+    UsageError
+        Dask is not installed ("install surgcli[dask]"), or the scheduler cannot
+        be reached.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UsageError(f"--scheduler {address}: running on a Dask cluster needs dask.distributed; "
+                         f"{INSTALL_HINT}") from None
+    try:
+        return Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UsageError(f"--scheduler {address}: cannot connect to a Dask scheduler "
+                         f"({' '.join(str(exc).split()) or type(exc).__name__})") from None
+
+
+def _run_dask(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], address: str, driver: _Driver,
+              window: int | None) -> Iterator[R]:
+    import uuid
+
+    client = connect(address)
+    try:
+        threads = sum(client.nthreads().values()) or 1
+        limit = window or max(8, 2 * threads)
+        run = uuid.uuid4().hex[:12]
+        pending: deque[tuple[int, Any]] = deque()
+        finished = 0
+        nxt = 0
+        try:
+            while pending or nxt < len(seq):
+                while nxt < len(seq) and len(pending) < limit:
+                    pending.append((nxt, client.submit(run_captured, fn, seq[nxt], pure=False,
+                                                       key=f"surg-{run}-{nxt}")))
+                    nxt += 1
+                i, fut = pending.popleft()
+                try:
+                    result, records = fut.result()
+                except BaseException as exc:
+                    if isinstance(exc, KeyboardInterrupt | SystemExit):
+                        raise
+                    finished += 1
+                    fut.release()
+                    driver.failed(i, seq[i], exc)
+                    driver.progress(finished + sum(f.done() for _, f in pending))
+                    continue
+                fut.release()
+                finished += 1
+                _replay(records)
+                driver.progress(finished + sum(f.done() for _, f in pending))
+                yield result
+        finally:
+            if pending:
+                client.cancel([f for _, f in pending])
+    finally:
+        client.close()

@@ -1,0 +1,165 @@
+"""The per-item executor: in-process, local processes and a Dask LocalCluster give the same results."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import os
+import sys
+
+import pytest
+
+from surgcli import parallel
+from surgcli.errors import DataError, UsageError
+
+ITEMS = [f"item{i:02d}" for i in range(12)]
+
+
+def digest(item: str, salt: int = 0) -> tuple[str, float, int]:
+    """A result that depends on the item only (known answer: sqrt of the sum of its characters)."""
+    total = sum(ord(c) for c in item) + salt
+    return item, math.sqrt(total), os.getpid()
+
+
+def known(item: str, salt: int = 0) -> tuple[str, float]:
+    return item, math.sqrt(sum(ord(c) for c in item) + salt)
+
+
+def fragile(item: str) -> str:
+    """Fails on items ending in 3 or 7 (ValueError) and on 'usage' (UsageError)."""
+    if item == "usage":
+        raise UsageError("--thing: expected a thing, got usage")
+    if item.endswith(("3", "7")):
+        raise ValueError(f"cannot digest {item[-1]}")
+    return item.upper()
+
+
+def chatty(item: str) -> str:
+    logging.getLogger("surgcli").info(f"note about {item}")
+    if item.endswith("5"):
+        logging.getLogger("surgcli").warning(f"warning about {item}")
+    return item
+
+
+@pytest.mark.parametrize("jobs", [1, 2, 3])
+def test_results_come_back_in_input_order_with_known_values(jobs):
+    res = parallel.map_items(functools.partial(digest, salt=1), ITEMS, jobs=jobs)
+    assert [(r[0], r[1]) for r in res] == [known(i, 1) for i in ITEMS]
+    pids = {r[2] for r in res}
+    if jobs == 1:
+        assert pids == {os.getpid()}
+    else:  # really ran in other processes
+        assert os.getpid() not in pids
+
+
+def test_imap_is_lazy_and_ordered_with_a_small_window():
+    got = list(parallel.imap_items(known, ITEMS, jobs=2, window=2))
+    assert got == [known(i) for i in ITEMS]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_an_error_names_the_item_and_keeps_one_line(jobs):
+    with pytest.raises(DataError) as ei:
+        parallel.map_items(fragile, ITEMS, jobs=jobs)
+    assert str(ei.value) == "item03: ValueError: cannot digest 3"
+    with pytest.raises(UsageError, match=r"^usage: --thing: expected a thing, got usage$"):
+        parallel.map_items(fragile, ["a", "usage"], jobs=jobs)
+
+
+def test_describe_names_items_in_errors():
+    with pytest.raises(DataError, match=r"^recording #3: ValueError"):
+        parallel.map_items(fragile, ITEMS, describe=lambda s: f"recording #{int(s[-2:])}")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_keep_going_skips_failures_reports_each_and_check_exits_1(jobs, caplog):
+    caplog.set_level(logging.WARNING, logger="surgcli")
+    res = parallel.map_items(fragile, ITEMS, jobs=jobs, keep_going=True)
+    assert list(res) == [i.upper() for i in ITEMS if not i.endswith(("3", "7"))]
+    assert [(f.index, f.item) for f in res.failures] == [(3, "item03"), (7, "item07")]
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert warned == ["skipped item03: item03: ValueError: cannot digest 3",
+                      "skipped item07: item07: ValueError: cannot digest 7"]
+    with pytest.raises(DataError, match=r"^2 of 12 items failed and were skipped \(--keep-going\): "
+                                        r"item03, item07; the rest were written$") as ei:
+        res.check()
+    assert ei.value.exit_code == 1
+    parallel.map_items(fragile, ["a", "b"], keep_going=True).check()  # nothing failed: no error
+
+
+def test_worker_log_records_are_replayed_in_input_order(caplog):
+    caplog.set_level(logging.INFO, logger="surgcli")
+    logger = logging.getLogger("surgcli")
+    logger.propagate = True
+    serial = [r.getMessage() for r in _run_and_capture(caplog, jobs=1)]
+    pooled = [r.getMessage() for r in _run_and_capture(caplog, jobs=2)]
+    assert pooled == serial
+    assert serial[:3] == ["note about item00", "note about item01", "note about item02"]
+    assert "warning about item05" in serial
+
+
+def _run_and_capture(caplog, jobs):
+    caplog.clear()
+    assert parallel.map_items(chatty, ITEMS, jobs=jobs) == ITEMS
+    return [r for r in caplog.records if r.name == "surgcli"]
+
+
+def test_progress_reaches_the_total():
+    seen: list[tuple[int, int]] = []
+    parallel.map_items(known, ITEMS, jobs=2, on_progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (12, 12)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_jobs_values():
+    assert parallel.resolve_jobs(1) == 1
+    assert parallel.resolve_jobs(0) == len(os.sched_getaffinity(0))
+    with pytest.raises(UsageError, match="--jobs: expected 0 .* got -2"):
+        parallel.resolve_jobs(-2)
+    assert parallel.map_items(known, [], jobs=2) == []
+
+
+def test_scheduler_from_environment(monkeypatch):
+    monkeypatch.delenv(parallel.SCHEDULER_ENV, raising=False)
+    assert parallel.resolve_scheduler(None) is None
+    monkeypatch.setenv(parallel.SCHEDULER_ENV, "tcp://10.0.0.1:8786")
+    assert parallel.resolve_scheduler(None) == "tcp://10.0.0.1:8786"
+    assert parallel.resolve_scheduler("tcp://127.0.0.1:9") == "tcp://127.0.0.1:9"
+
+
+def test_scheduler_without_dask_says_install_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import fails as if not installed
+    with pytest.raises(UsageError, match=r"install surgcli\[dask\]"):
+        parallel.map_items(known, ITEMS, scheduler="tcp://127.0.0.1:8786")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
+                                      "(optional extra surgcli[dask])")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+        yield c.scheduler_address
+
+
+def test_local_dask_cluster_gives_the_same_results_as_local(cluster, caplog):
+    caplog.set_level(logging.INFO, logger="surgcli")
+    local = parallel.map_items(functools.partial(digest, salt=2), ITEMS, jobs=1)
+    remote = parallel.map_items(functools.partial(digest, salt=2), ITEMS, scheduler=cluster)
+    assert [(r[0], r[1]) for r in remote] == [(r[0], r[1]) for r in local]
+    assert os.getpid() not in {r[2] for r in remote}
+    caplog.clear()
+    logging.getLogger("surgcli").propagate = True
+    assert parallel.map_items(chatty, ITEMS[:4], scheduler=cluster) == ITEMS[:4]
+    assert [r.getMessage() for r in caplog.records if r.name == "surgcli"] == [
+        f"note about {i}" for i in ITEMS[:4]]
+
+
+def test_local_dask_cluster_errors_and_keep_going(cluster, monkeypatch):
+    with pytest.raises(DataError, match=r"^item03: ValueError: cannot digest 3$"):
+        parallel.map_items(fragile, ITEMS, scheduler=cluster)
+    monkeypatch.setenv(parallel.SCHEDULER_ENV, cluster)  # the environment variable works too
+    res = parallel.map_items(fragile, ITEMS, keep_going=True)
+    assert list(res) == [i.upper() for i in ITEMS if not i.endswith(("3", "7"))]
+    assert [f.item for f in res.failures] == ["item03", "item07"]
