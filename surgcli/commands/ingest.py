@@ -25,6 +25,16 @@ def ingest_cli(
     column_map: Path | None = typer.Option(None, "--column-map",
                                            help="JSON file mapping schema columns to CSV columns (dVRK CSV layout c)."),
     demo: str | None = typer.Option(None, "--demo", help="Demo id for a single recording (default: from the file name)."),
+    clock: str | None = typer.Option(None, "--clock", help="ROS bags: topic whose stamps are the rows "
+                                     "(default: the first arm's measured_cp), e.g. /PSM1/measured_js."),
+    rate: float | None = typer.Option(None, "--rate", help="ROS bags: resample onto a regular clock at HZ. "
+                                      "RLDS: step rate, t = step / HZ (default 1 Hz: t is the step index)."),
+    split: str | None = typer.Option(None, "--split", help="RLDS: read only this split (default: every split)."),
+    images: str | None = typer.Option(None, "--images", help="RLDS images: skip (default), embed (JPEG bytes "
+                                      "in image_<name> columns) or a folder DIR to write them to (paths in the table)."),
+    state_names: str | None = typer.Option(None, "--state-names",
+                                           help="RLDS: names for the state columns, e.g. pitch,yaw,translation,clamp."),
+    action_names: str | None = typer.Option(None, "--action-names", help="RLDS: names for the action columns."),
 ) -> None:
     """Read recordings into the demonstrations table (schema v1, docs/schema.md)."""
     from surgcli.formats.base import ReadOptions
@@ -32,7 +42,10 @@ def ingest_cli(
     from surgcli.schema import write_table
 
     check_binary_stdout(output)
-    extra = {k: v for k, v in {"arm": arm, "topic": topic, "column_map": column_map, "demo": demo}.items()
+    extra = {k: v for k, v in {"arm": arm, "topic": topic, "column_map": column_map, "demo": demo,
+                               "clock": clock, "rate": rate, "split": split, "images": images,
+                               "state_names": state_names.split(",") if state_names else None,
+                               "action_names": action_names.split(",") if action_names else None}.items()
              if v is not None}
     opts = ReadOptions(lenient=lenient, extra=extra)
     table = ingest(sources, format=format, options=opts,

@@ -19,6 +19,9 @@ __all__ = ["Demo", "Format", "Item", "ReadOptions", "REGISTRY", "get_format", "d
 REGISTRY: dict[str, tuple[str, str]] = {
     "jigsaws": ("surgcli.formats.jigsaws", "JigsawsFormat"),
     "dvrk-csv": ("surgcli.formats.dvrk_csv", "DvrkCsvFormat"),
+    "dvrk-bag": ("surgcli.formats.rosbag", "RosbagFormat"),
+    "ros2-mcap": ("surgcli.formats.mcap", "McapFormat"),
+    "rlds": ("surgcli.formats.rlds", "RldsFormat"),
 }
 
 

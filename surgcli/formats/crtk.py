@@ -1,0 +1,777 @@
+"""CRTK / dVRK topics: naming, fast message decoding, and one table on one clock.
+
+Shared by the ROS 1 bag reader (:mod:`surgcli.formats.rosbag`) and the ROS 2
+MCAP reader (:mod:`surgcli.formats.mcap`). They hand over the raw serialised
+messages of each topic; this module decodes the few CRTK message types, maps
+them onto schema columns, cleans the time stamps, and brings every stream onto
+one clock.
+
+Topics (per arm; the arm is the topic component before the CRTK name, lower-cased)::
+
+    /{ARM}/measured_cp        PoseStamped | TransformStamped   -> {arm}_x .. {arm}_qw
+    /{ARM}/setpoint_cp        PoseStamped | TransformStamped   -> {arm}_sp_x .. {arm}_sp_qw
+    /{ARM}/measured_js        JointState                       -> {arm}_j0.., _jv0.., _jf0..
+    /{ARM}/setpoint_js        JointState                       -> {arm}_sp_j0..
+    /{ARM}/jaw/measured_js    JointState (position[0])         -> {arm}_jaw
+    /{ARM}/jaw/setpoint_js    JointState (position[0])         -> {arm}_sp_jaw
+    /{ARM}/measured_cv        TwistStamped                     -> {arm}_vx .. {arm}_wz
+
+and the dVRK 1.x names ``position_cartesian_current`` / ``_desired``,
+``state_joint_current`` / ``_desired``, ``state_jaw_current`` / ``_desired``,
+``twist_body_current``.
+
+Decoding is batched: messages of one topic with the same byte layout (same
+frame id, joint names and array lengths: the usual case) are decoded together
+as strided NumPy views of their concatenated bytes; the rest one by one. Both
+ROS 1 serialisation and ROS 2 CDR (little-endian, XCDR1 alignment) are handled.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from surgcli.errors import DataError
+from surgcli.kinematics import clean_timebase, make_continuous, slerp
+
+log = logging.getLogger("surgcli")
+
+#: CRTK topic names (after the arm prefix) -> canonical kind.
+KINDS: dict[str, str] = {
+    "measured_cp": "measured_cp",
+    "setpoint_cp": "setpoint_cp",
+    "measured_js": "measured_js",
+    "setpoint_js": "setpoint_js",
+    "jaw/measured_js": "jaw/measured_js",
+    "jaw/setpoint_js": "jaw/setpoint_js",
+    "measured_cv": "measured_cv",
+    # dVRK 1.x names
+    "position_cartesian_current": "measured_cp",
+    "position_cartesian_desired": "setpoint_cp",
+    "state_joint_current": "measured_js",
+    "state_joint_desired": "setpoint_js",
+    "state_jaw_current": "jaw/measured_js",
+    "state_jaw_desired": "jaw/setpoint_js",
+    "twist_body_current": "measured_cv",
+}
+#: Kinds tried, in order, when no ``--clock`` is given.
+CLOCK_PREFERENCE = ("measured_cp", "measured_js", "setpoint_cp", "setpoint_js", "measured_cv",
+                    "jaw/measured_js", "jaw/setpoint_js")
+#: Message types each kind accepts (normalised, without ``/msg/``).
+POSE_TYPES = ("geometry_msgs/PoseStamped", "geometry_msgs/TransformStamped",
+              "geometry_msgs/Pose", "geometry_msgs/Transform")
+TWIST_TYPES = ("geometry_msgs/TwistStamped", "geometry_msgs/Twist")
+JOINT_TYPES = ("sensor_msgs/JointState",)
+ACCEPTS: dict[str, tuple[str, ...]] = {
+    "measured_cp": POSE_TYPES, "setpoint_cp": POSE_TYPES,
+    "measured_js": JOINT_TYPES, "setpoint_js": JOINT_TYPES,
+    "jaw/measured_js": JOINT_TYPES, "jaw/setpoint_js": JOINT_TYPES,
+    "measured_cv": TWIST_TYPES,
+}
+SUPPORTED_TYPES = frozenset(POSE_TYPES + TWIST_TYPES + JOINT_TYPES)
+
+_SUFFIXES = sorted(KINDS, key=len, reverse=True)
+_NOT_ARM = {"local", "jaw", "io", "", "spatial", "body"}
+
+
+def normalize_type(msgtype: str) -> str:
+    """``geometry_msgs/msg/PoseStamped`` -> ``geometry_msgs/PoseStamped``."""
+    return msgtype.replace("/msg/", "/")
+
+
+def arm_name(prefix: str) -> str:
+    """Schema arm name of a topic prefix: lower-cased, letters and digits only (``PSM2`` -> ``psm2``)."""
+    name = re.sub(r"[^a-z0-9]", "", prefix.lower())
+    if name and not name[0].isalpha():
+        name = "arm" + name
+    return name
+
+
+def parse_topic(topic: str) -> tuple[str, str] | None:
+    """``(arm, kind)`` of a CRTK topic, or ``None``.
+
+    ``/PSM2/measured_cp`` -> ``("psm2", "measured_cp")``;
+    ``/dvrk/PSM1/jaw/measured_js`` -> ``("psm1", "jaw/measured_js")``;
+    ``/PSM1/position_cartesian_current`` -> ``("psm1", "measured_cp")``;
+    ``/PSM1/local/measured_cp`` and ``/topic`` -> ``None``.
+    """
+    t = topic.strip("/")
+    for suf in _SUFFIXES:
+        if t == suf or not t.endswith("/" + suf):
+            continue
+        head = t[: -len(suf) - 1]
+        prefix = head.rsplit("/", 1)[-1]
+        if prefix.lower() in _NOT_ARM:
+            return None
+        arm = arm_name(prefix)
+        if not arm or arm in {"state", "action", "t", "stamp", "is", "left", "right"}:
+            return None
+        return arm, KINDS[suf]
+    return None
+
+
+# --- fast decoding of the CRTK message types -------------------------------------
+
+@dataclass
+class _Layout:
+    """Where the numbers of one message are, and the bytes that fix that layout."""
+
+    size: int
+    numeric: dict[str, tuple[int, str, int]]      # name -> (offset, dtype, count)
+    fixed: list[tuple[int, int]]                   # byte ranges equal in every message of the layout
+    frame_id: str = ""
+    names: tuple[str, ...] = ()
+
+
+class _Cursor:
+    """Walks one serialised message (ROS 1, or CDR after its 4-byte encapsulation header)."""
+
+    def __init__(self, buf: bytes, ros1: bool) -> None:
+        self.b = buf
+        self.ros1 = ros1
+        self.base = 0 if ros1 else 4
+        self.pos = self.base
+        self.numeric: dict[str, tuple[int, str, int]] = {}
+        self.fixed: list[tuple[int, int]] = []
+
+    def _need(self, n: int) -> None:
+        if self.pos + n > len(self.b):
+            raise ValueError(f"message truncated: needs {self.pos + n} bytes, has {len(self.b)}")
+
+    def align(self, n: int) -> None:
+        if not self.ros1:
+            self.pos += (-(self.pos - self.base)) % n
+
+    def count(self) -> int:
+        self.align(4)
+        self._need(4)
+        (v,) = struct.unpack_from("<I", self.b, self.pos)
+        self.fixed.append((self.pos, self.pos + 4))
+        self.pos += 4
+        return int(v)
+
+    def string(self) -> str:
+        n = self.count()
+        self._need(n)
+        raw = self.b[self.pos:self.pos + n]
+        self.fixed.append((self.pos, self.pos + n))
+        self.pos += n
+        if not self.ros1:
+            raw = raw.rstrip(b"\x00")
+        return raw.decode("utf-8", errors="replace")
+
+    def num(self, name: str, dtype: str, k: int) -> None:
+        size = int(dtype[-1])
+        if k:  # CDR pads before the first element only: an empty sequence has no padding
+            self.align(size)
+        self._need(size * k)
+        self.numeric[name] = (self.pos, dtype, k)
+        self.pos += size * k
+
+    def skip(self, dtype: str, k: int = 1) -> None:
+        size = int(dtype[-1])
+        self.align(size)
+        self._need(size * k)
+        self.pos += size * k
+
+    def header(self) -> str:
+        if self.ros1:
+            self.skip("<u4")  # seq
+            self.num("sec", "<u4", 1)
+        else:
+            self.num("sec", "<i4", 1)
+        self.num("nsec", "<u4", 1)
+        return self.string()
+
+
+def _layout(msgtype: str, buf: bytes, ros1: bool) -> _Layout:
+    """Walk one message of ``msgtype`` and return its layout."""
+    c = _Cursor(buf, ros1)
+    if not ros1:
+        if len(buf) < 4:
+            raise ValueError("message shorter than its CDR header")
+        if buf[1] not in (1, 3):  # 0x0001 CDR_LE, 0x0003 PL_CDR_LE
+            raise ValueError(f"CDR representation 0x{buf[0]:02x}{buf[1]:02x} is not little-endian CDR")
+        c.fixed.append((0, 2))
+    frame_id = ""
+    names: tuple[str, ...] = ()
+    stamped = msgtype.endswith("Stamped") or msgtype == "sensor_msgs/JointState"
+    if stamped:
+        frame_id = c.header()
+    if msgtype in ("geometry_msgs/PoseStamped", "geometry_msgs/Pose"):
+        c.num("position", "<f8", 3)
+        c.num("orientation", "<f8", 4)
+    elif msgtype in ("geometry_msgs/TransformStamped", "geometry_msgs/Transform"):
+        if stamped:
+            c.string()  # child_frame_id
+        c.num("position", "<f8", 3)
+        c.num("orientation", "<f8", 4)
+    elif msgtype in TWIST_TYPES:
+        c.num("linear", "<f8", 3)
+        c.num("angular", "<f8", 3)
+    elif msgtype == "sensor_msgs/JointState":
+        names = tuple(c.string() for _ in range(c.count()))
+        for arr in ("position", "velocity", "effort"):
+            k = c.count()
+            c.num(arr, "<f8", k)
+    else:
+        raise ValueError(f"message type {msgtype} is not a CRTK type this reader decodes")
+    return _Layout(size=len(buf), numeric=c.numeric, fixed=c.fixed, frame_id=frame_id, names=names)
+
+
+@dataclass
+class Decoded:
+    """The numbers of one topic's messages, in recording order.
+
+    Attributes
+    ----------
+    stamp_ns : ndarray of int64, shape (n,)
+        Header stamps (``0`` where the message has no header).
+    arrays : dict of str to ndarray, shape (n, k)
+        ``position``, ``orientation``, ``linear``, ``angular``, ``velocity``,
+        ``effort`` as present; NaN where a message's array is shorter.
+    frame_ids : list of str
+        Distinct header frame ids, in order of appearance.
+    names : tuple of str
+        Joint names of the first JointState message (empty otherwise).
+    """
+
+    stamp_ns: np.ndarray
+    arrays: dict[str, np.ndarray]
+    frame_ids: list[str]
+    names: tuple[str, ...]
+
+
+_MAX_LAYOUTS = 16
+
+
+def decode_messages(msgtype: str, messages: Sequence[bytes], ros1: bool, where: str = "") -> Decoded:
+    """Decode serialised CRTK messages of one type into arrays.
+
+    Parameters
+    ----------
+    msgtype : str
+        ROS type (``geometry_msgs/msg/PoseStamped`` or ``geometry_msgs/PoseStamped``).
+    messages : sequence of bytes
+        Serialised messages, in recording order.
+    ros1 : bool
+        ROS 1 serialisation (``True``) or ROS 2 CDR (``False``).
+    where : str
+        Topic and file for error messages.
+
+    Raises
+    ------
+    DataError
+        A message that does not decode as ``msgtype`` (naming its index).
+    """
+    mt = normalize_type(msgtype)
+    n = len(messages)
+    lengths = np.fromiter((len(m) for m in messages), dtype=np.int64, count=n)
+    stamp = np.zeros(n, dtype=np.int64)
+    cols: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    frame_ids: list[str] = []
+    names: tuple[str, ...] | None = None
+    stamped = mt.endswith("Stamped") or mt == "sensor_msgs/JointState"
+    order = np.argsort(lengths, kind="stable")
+    sorted_len = lengths[order]
+    bounds = np.flatnonzero(np.diff(sorted_len)) + 1
+    groups = np.split(order, bounds) if n else []
+
+    def put(rows: np.ndarray, lay: _Layout, data: np.ndarray | bytes) -> None:
+        nonlocal names
+        m = len(rows)
+        if lay.frame_id not in frame_ids:
+            frame_ids.append(lay.frame_id)
+        if names is None and mt == "sensor_msgs/JointState":
+            names = lay.names
+        for key, (off, dt, k) in lay.numeric.items():
+            arr = np.ndarray(shape=(m, k), dtype=dt, buffer=data, offset=off, strides=(lay.size, int(dt[-1])))
+            if key in ("sec", "nsec"):
+                continue
+            cols.setdefault(key, []).append((rows, arr.astype(np.float64)))
+        if stamped:
+            o_s, dt_s, _ = lay.numeric["sec"]
+            o_n, _, _ = lay.numeric["nsec"]
+            sec = np.ndarray(shape=(m,), dtype=dt_s, buffer=data, offset=o_s, strides=(lay.size,))
+            nsec = np.ndarray(shape=(m,), dtype="<u4", buffer=data, offset=o_n, strides=(lay.size,))
+            stamp[rows] = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+
+    for g in groups:
+        size = int(lengths[g[0]])
+        if size == 0:
+            raise DataError(f"{where}: message {int(g[0])}: empty message (expected {mt})")
+        data = b"".join(messages[i] for i in g)
+        mat = np.frombuffer(data, dtype=np.uint8).reshape(len(g), size)
+        todo = np.arange(len(g))
+        layouts = 0
+        while todo.size:
+            first = int(todo[0])
+            try:
+                lay = _layout(mt, messages[g[first]], ros1)
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise DataError(f"{where}: message {int(g[first])}: does not decode as {mt} ({exc})") from None
+            if layouts >= _MAX_LAYOUTS:
+                same = np.zeros(todo.size, dtype=bool)
+                same[0] = True
+            else:
+                same = np.ones(todo.size, dtype=bool)
+                sub = mat[todo]
+                for a, b in lay.fixed:
+                    if b > a:
+                        same &= (sub[:, a:b] == sub[0, a:b]).all(axis=1)
+            rows = todo[same]
+            if same.all():
+                put(g[rows], lay, data)
+            else:
+                put(g[rows], lay, b"".join(messages[g[i]] for i in rows))
+            todo = todo[~same]
+            layouts += 1
+    arrays: dict[str, np.ndarray] = {}
+    for key, parts in cols.items():
+        width = max(p[1].shape[1] for p in parts)
+        out = np.full((n, width), np.nan)
+        for rows, vals in parts:
+            out[rows, : vals.shape[1]] = vals
+        arrays[key] = out
+    return Decoded(stamp_ns=stamp, arrays=arrays, frame_ids=frame_ids, names=names or ())
+
+
+# --- topics to columns ----------------------------------------------------------
+
+@dataclass
+class Topic:
+    """The messages of one topic, as handed over by a container reader.
+
+    Attributes
+    ----------
+    name : str
+        Topic name (``/PSM2/measured_cp``).
+    msgtype : str
+        ROS message type.
+    recv_ns : ndarray of int64, shape (n,)
+        Receive (log) times, ns.
+    messages : list of bytes
+        Serialised messages.
+    ros1 : bool
+        ROS 1 serialisation, else CDR.
+    """
+
+    name: str
+    msgtype: str
+    recv_ns: np.ndarray
+    messages: list[bytes]
+    ros1: bool
+
+
+@dataclass
+class Stream:
+    """One topic decoded and mapped onto schema columns of one arm."""
+
+    topic: str
+    msgtype: str
+    arm: str
+    kind: str
+    stamp_ns: np.ndarray
+    columns: dict[str, np.ndarray]           # schema column -> (n,)
+    quaternions: list[list[str]]             # groups of 4 columns to slerp
+    frame_ids: list[str]
+    names: tuple[str, ...]
+    count: int
+    zero_stamps: int = 0
+    repeated: int = 0
+    backwards: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def columns_of(arm: str, kind: str, dec: Decoded) -> tuple[dict[str, np.ndarray], list[list[str]], list[str]]:
+    """Schema columns of a decoded CRTK topic.
+
+    Returns
+    -------
+    columns : dict of str to ndarray, shape (n,)
+    quaternions : list of list of str
+        The column groups ``[qx, qy, qz, qw]`` to interpolate with slerp.
+    dropped : list of str
+        Message fields with no schema column (e.g. setpoint joint velocities).
+    """
+    out: dict[str, np.ndarray] = {}
+    quats: list[list[str]] = []
+    dropped: list[str] = []
+    a = dec.arrays
+    if kind in ("measured_cp", "setpoint_cp"):
+        sp = "sp_" if kind == "setpoint_cp" else ""
+        for i, f in enumerate(("x", "y", "z")):
+            out[f"{arm}_{sp}{f}"] = a["position"][:, i]
+        q = [f"{arm}_{sp}{f}" for f in ("qx", "qy", "qz", "qw")]
+        for i, c in enumerate(q):
+            out[c] = a["orientation"][:, i]
+        quats.append(q)
+    elif kind == "measured_cv":
+        for i, f in enumerate(("vx", "vy", "vz")):
+            out[f"{arm}_{f}"] = a["linear"][:, i]
+        for i, f in enumerate(("wx", "wy", "wz")):
+            out[f"{arm}_{f}"] = a["angular"][:, i]
+    elif kind in ("measured_js", "setpoint_js"):
+        sp = "sp_" if kind == "setpoint_js" else ""
+        pos = a["position"]
+        for i in range(pos.shape[1]):
+            out[f"{arm}_{sp}j{i}"] = pos[:, i]
+        for arr, tag in (("velocity", "jv"), ("effort", "jf")):
+            v = a[arr]
+            if v.shape[1] == 0 or np.isnan(v).all():
+                continue
+            if sp:
+                dropped.append(arr)
+                continue
+            for i in range(v.shape[1]):
+                out[f"{arm}_{tag}{i}"] = v[:, i]
+    elif kind in ("jaw/measured_js", "jaw/setpoint_js"):
+        sp = "sp_" if kind == "jaw/setpoint_js" else ""
+        pos = a["position"]
+        out[f"{arm}_{sp}jaw"] = pos[:, 0] if pos.shape[1] else np.full(len(dec.stamp_ns), np.nan)
+        for arr in ("velocity", "effort"):
+            if a[arr].shape[1] and not np.isnan(a[arr]).all():
+                dropped.append(arr)
+    return out, quats, dropped
+
+
+def make_stream(topic: Topic, arm: str, kind: str, where: str) -> Stream:
+    """Decode a CRTK topic and map it to columns; zero stamps fall back to the receive time."""
+    dec = decode_messages(topic.msgtype, topic.messages, topic.ros1, where=f"{where}: {topic.name}")
+    cols, quats, dropped = columns_of(arm, kind, dec)
+    stamp = dec.stamp_ns.copy()
+    zero = stamp == 0
+    n_zero = int(zero.sum())
+    recv = np.asarray(topic.recv_ns, dtype=np.int64)
+    stamp[zero] = recv[zero]
+    info: dict[str, Any] = {}
+    if dropped:
+        info["dropped_fields"] = dropped
+    return Stream(topic=topic.name, msgtype=normalize_type(topic.msgtype), arm=arm, kind=kind,
+                  stamp_ns=stamp, columns=cols, quaternions=quats, frame_ids=dec.frame_ids,
+                  names=dec.names, count=len(topic.messages), zero_stamps=n_zero, info=info)
+
+
+# --- time and interpolation -----------------------------------------------------
+
+def resample(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, tolerance: float,
+             rotation: bool = False) -> np.ndarray:
+    """Values of a stream at new times, or NaN where the stream has no sample near enough.
+
+    At each destination time ``τ`` the value is
+
+    * the sample itself where a sample is stamped exactly ``τ``;
+    * interpolated between the samples just before and just after ``τ`` when
+      they are at most ``tolerance`` apart (linear; slerp for quaternions);
+    * the nearest sample when ``τ`` lies outside the stream (or in a gap) and
+      that sample is within ``tolerance / 2``;
+    * NaN otherwise.
+
+    Parameters
+    ----------
+    t_src : ndarray, shape (n,), s, strictly increasing
+    values : ndarray, shape (n, k)
+        ``k == 4`` quaternions ``(qx, qy, qz, qw)`` when ``rotation``.
+    t_dst : ndarray, shape (m,), s
+    tolerance : float, s
+    rotation : bool
+        Interpolate with slerp (rows of ``values`` are quaternions).
+
+    Returns
+    -------
+    ndarray, shape (m, k)
+    """
+    v = np.asarray(values, dtype=float)
+    if v.ndim == 1:
+        v = v[:, None]
+    n = len(t_src)
+    out = np.full((len(t_dst), v.shape[1]), np.nan)
+    if n == 0 or len(t_dst) == 0:
+        return out
+    i = np.searchsorted(t_src, t_dst, side="right") - 1      # last sample <= τ
+    exact = (i >= 0) & (t_src[np.clip(i, 0, n - 1)] == t_dst)
+    inside = (i >= 0) & (i < n - 1)
+    ic = np.clip(i, 0, max(n - 2, 0))
+    if n >= 2:
+        span = t_src[ic + 1] - t_src[ic]
+        interp = inside & ~exact & (span <= tolerance)
+    else:
+        interp = np.zeros(len(t_dst), dtype=bool)
+    out[exact] = v[i[exact]]
+    if interp.any():
+        if rotation:
+            ok = np.isfinite(v).all(axis=1)
+            if ok.all():
+                out[interp] = slerp(t_src, v, t_dst[interp])
+            else:
+                # interpolate only where both ends are finite
+                rows = np.flatnonzero(interp)
+                good = ok[ic[rows]] & ok[ic[rows] + 1]
+                q = make_continuous(v)
+                if good.any():
+                    r = rows[good]
+                    out[r] = _slerp_pairs(q[ic[r]], q[ic[r] + 1], (t_dst[r] - t_src[ic[r]]) / span[r])
+        else:
+            h = ((t_dst[interp] - t_src[ic[interp]]) / span[interp])[:, None]
+            out[interp] = v[ic[interp]] * (1.0 - h) + v[ic[interp] + 1] * h
+    rest = ~exact & ~interp
+    if rest.any():
+        r = np.flatnonzero(rest)
+        j = np.clip(np.searchsorted(t_src, t_dst[r]), 0, n - 1)
+        k = np.clip(j - 1, 0, n - 1)
+        near = np.where(np.abs(t_src[k] - t_dst[r]) < np.abs(t_src[j] - t_dst[r]), k, j)
+        close = np.abs(t_src[near] - t_dst[r]) <= tolerance / 2
+        out[r[close]] = v[near[close]]
+    return out
+
+
+def _slerp_pairs(q0: np.ndarray, q1: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Slerp between paired quaternions, shape (m, 4) each, at fractions ``h`` (m,)."""
+    t = np.stack([np.zeros_like(h), np.ones_like(h)])
+    out = np.empty_like(q0)
+    for r in range(len(h)):
+        out[r] = slerp(t[:, r], np.stack([q0[r], q1[r]]), np.array([h[r]]))[0]
+    return out
+
+
+def default_tolerance(stamp_ns: np.ndarray) -> float:
+    """Default interpolation tolerance of a stream, s: three median sample intervals (at least 1 ms)."""
+    if len(stamp_ns) < 2:
+        return 0.1
+    return float(max(3.0 * np.median(np.diff(stamp_ns)) / 1e9, 1e-3))
+
+
+def pick_clock(streams: list[Stream], clock: str | None, where: str) -> Stream:
+    """The stream whose stamps become the output rows.
+
+    ``clock`` is a topic name (``/PSM2/measured_cp``), or a CRTK name
+    (``measured_js``; the first arm's), or ``None`` for the first arm's
+    ``measured_cp`` (then ``measured_js`` …).
+
+    Raises
+    ------
+    DataError
+        If ``clock`` names no CRTK topic of the recording.
+    """
+    from surgcli.errors import UsageError
+
+    if clock:
+        want = clock if clock.startswith("/") else None
+        for s in streams:
+            if want and s.topic.rstrip("/") == want.rstrip("/"):
+                return s
+        if want is None:
+            kind = KINDS.get(clock.strip("/"), clock.strip("/"))
+            for s in streams:
+                if s.kind == kind:
+                    return s
+        raise UsageError(f"--clock {clock}: no such CRTK topic in {where}; "
+                         f"found {', '.join(s.topic for s in streams)}")
+    for kind in CLOCK_PREFERENCE:
+        for s in streams:
+            if s.kind == kind:
+                return s
+    return streams[0]
+
+
+def no_arm_topics(where: str, found: list[tuple[str, str, int]]) -> DataError:
+    """The error for a recording without CRTK arm topics, listing what it has."""
+    listed = ", ".join(f"{t} ({normalize_type(ty)}, {n})" for t, ty, n in found) or "none"
+    return DataError(f"{where}: no CRTK arm topics found (expected /ARM/measured_cp, measured_js …); "
+                     f"found topics: {listed}")
+
+
+def build_demo(name: str, topics: list[Topic], where: str, options: Any,
+               found: list[tuple[str, str, int]], info: dict[str, Any] | None = None) -> Any:
+    """Decode CRTK topics and assemble one demo on one clock.
+
+    Parameters
+    ----------
+    name : str
+        Demo id.
+    topics : list of Topic
+        The CRTK topics of the recording (see :func:`select_topics`).
+    where : str
+        The recording, for messages.
+    options : ReadOptions
+        ``clock`` (topic or CRTK name), ``rate`` (Hz; a regular clock instead),
+        ``tolerance`` (s; default three median intervals of each stream).
+    found : list of (topic, type, count)
+        Every topic of the recording, for the "no CRTK topics" error and metadata.
+    info : dict, optional
+        Extra entries for the demo metadata.
+
+    Returns
+    -------
+    Demo
+    """
+    import pandas as pd
+
+    from surgcli.formats.base import Demo
+
+    if not topics:
+        raise no_arm_topics(where, found)
+    streams: list[Stream] = []
+    for tp in topics:
+        parsed = parse_topic(tp.name)
+        assert parsed is not None
+        s = make_stream(tp, parsed[0], parsed[1], where)
+        if s.count == 0:
+            continue
+        idx, rep = clean_timebase(s.stamp_ns)
+        if rep.changed:
+            s.repeated, s.backwards = rep.n_repeated, rep.n_backwards
+            s.stamp_ns = s.stamp_ns[idx]
+            s.columns = {k: v[idx] for k, v in s.columns.items()}
+        streams.append(s)
+    if not streams:
+        raise DataError(f"{where}: the CRTK topics {', '.join(t.name for t in topics)} have no messages")
+    clk = pick_clock(streams, options.get("clock"), where)
+    rate = options.get("rate")
+    tol_opt = options.get("tolerance")
+    t0 = int(clk.stamp_ns[0])
+    if rate:
+        rate = float(rate)
+        if not np.isfinite(rate) or rate <= 0:
+            from surgcli.errors import UsageError
+
+            raise UsageError(f"--rate: expected a positive rate in Hz, got {rate}")
+        span = int(clk.stamp_ns[-1]) - t0
+        k = np.arange(int(np.floor(span * rate / 1e9 + 1e-9)) + 1)
+        stamp_out = t0 + np.round(k * 1e9 / rate).astype(np.int64)
+    else:
+        stamp_out = clk.stamp_ns.copy()
+    t_dst = (stamp_out - t0) / 1e9
+    data: dict[str, np.ndarray] = {}
+    topic_meta: dict[str, Any] = {}
+    for s in streams:
+        t_src = (s.stamp_ns - t0) / 1e9
+        tol = float(tol_opt) if tol_opt is not None else default_tolerance(s.stamp_ns)
+        if s is clk and not rate:
+            new = dict(s.columns)
+        else:
+            new = {}
+            qcols = {c for g in s.quaternions for c in g}
+            lin = [c for c in s.columns if c not in qcols]
+            if lin:
+                vals = resample(t_src, np.column_stack([s.columns[c] for c in lin]), t_dst, tol)
+                for j, c in enumerate(lin):
+                    new[c] = vals[:, j]
+            for g in s.quaternions:
+                vals = resample(t_src, np.column_stack([s.columns[c] for c in g]), t_dst, tol, rotation=True)
+                for j, c in enumerate(g):
+                    new[c] = vals[:, j]
+        for c, v in new.items():
+            if c in data:
+                raise DataError(f"{where}: two topics map to column {c} ({s.topic} and another); "
+                                "keep one (e.g. not both dVRK 1.x and 2.x names)")
+            data[c] = v
+        for g in s.quaternions:
+            q = make_continuous(np.column_stack([data[c] for c in g]))
+            for j, c in enumerate(g):
+                data[c] = q[:, j]
+        meta: dict[str, Any] = {"type": s.msgtype, "arm": s.arm, "crtk": s.kind, "count": s.count}
+        if s.frame_ids and any(s.frame_ids):
+            meta["frame_id"] = s.frame_ids[0] if len(s.frame_ids) == 1 else s.frame_ids
+        if s.names:
+            meta["joint_names"] = list(s.names)
+        if s is not clk or rate:
+            meta["tolerance_s"] = tol
+            meta["null_rows"] = int(np.isnan(np.column_stack(list(new.values()))).any(axis=1).sum()) if new else 0
+        for k in ("zero_stamps", "repeated", "backwards"):
+            if getattr(s, k):
+                meta[k] = getattr(s, k)
+        meta.update(s.info)
+        topic_meta[s.topic] = meta
+    n_rep = sum(s.repeated for s in streams)
+    n_back = sum(s.backwards for s in streams)
+    n_zero = sum(s.zero_stamps for s in streams)
+    notes = []
+    if n_rep or n_back:
+        which = ", ".join(f"{s.topic} {s.repeated}/{s.backwards}" for s in streams if s.repeated or s.backwards)
+        log.warning(f"{where}: {n_rep} repeated and {n_back} backwards header stamps (repeated/backwards: "
+                    f"{which}); sorted, keeping the last message of equal stamps")
+    if n_zero:
+        notes.append(f"{where}: {n_zero} messages with a zero header stamp use their receive time")
+    df = pd.DataFrame({"frame": np.arange(len(stamp_out), dtype=np.int64), "t": t_dst,
+                       "stamp_ns": stamp_out.astype(np.int64)})
+    ordered = _order_columns(list(data))
+    df = pd.concat([df, pd.DataFrame({c: data[c] for c in ordered})], axis=1)
+    arms_meta: dict[str, Any] = {}
+    for s in streams:
+        am = arms_meta.setdefault(s.arm, {"units": {"position": "m", "orientation": "quaternion xyzw",
+                                                     "velocity": "m/s", "angular_velocity": "rad/s",
+                                                     "joints": "rad or m (prismatic)", "jaw": "rad"},
+                                          "topics": []})
+        am["topics"].append(s.topic)
+        if s.kind in ("measured_cp", "setpoint_cp") and "frame" not in am and s.frame_ids and s.frame_ids[0]:
+            am["frame"] = s.frame_ids[0]
+        if s.kind in ("measured_js", "setpoint_js") and s.names and "joint_names" not in am:
+            am["joint_names"] = list(s.names)
+    demo_info: dict[str, Any] = {"clock": clk.topic if not rate else f"{rate:g} Hz over {clk.topic}",
+                                 "topics": topic_meta, "start_ns": t0,
+                                 "duration_s": float((int(clk.stamp_ns[-1]) - t0) / 1e9)}
+    if n_zero:
+        demo_info["zero_stamps"] = n_zero
+    if n_rep or n_back:
+        demo_info["repeated_stamps"] = n_rep
+        demo_info["backwards_stamps"] = n_back
+    ignored = [t for t, _, _ in found if t not in topic_meta]
+    if ignored:
+        demo_info["ignored_topics"] = ignored
+    demo_info.update(info or {})
+    return Demo(name=name, df=df, info=demo_info, arms=arms_meta, rate_hz=float(rate) if rate else None,
+                notes=notes)
+
+
+_FIELD_ORDER = ["x", "y", "z", "qx", "qy", "qz", "qw", "vx", "vy", "vz", "wx", "wy", "wz", "jaw"]
+
+
+def _order_columns(cols: list[str]) -> list[str]:
+    """Arm columns in schema order: pose, velocity, jaw, setpoints, joints."""
+    def key(c: str) -> tuple[int, int]:
+        fld = c.split("_", 1)[1]
+        sp = fld.startswith("sp_")
+        f = fld[3:] if sp else fld
+        if f in _FIELD_ORDER:
+            return (1 if sp else 0, _FIELD_ORDER.index(f))
+        m = re.match(r"^(j|jv|jf)([0-9]+)$", f)
+        if m:
+            return (5 if sp else 2 + ("j", "jv", "jf").index(m[1]), int(m[2]))
+        return (6, 0)
+    firsts: list[str] = []
+    for c in cols:
+        a = c.split("_", 1)[0]
+        if a not in firsts:
+            firsts.append(a)
+    return sorted(cols, key=lambda c: (firsts.index(c.split("_", 1)[0]), *key(c)))
+
+
+def select_topics(found: list[tuple[str, str, int]]) -> tuple[list[str], list[str]]:
+    """Split ``(topic, type, count)`` into CRTK topics this reader decodes and notes on the others.
+
+    Returns
+    -------
+    crtk : list of str
+        Topic names with a CRTK name and an accepted message type.
+    notes : list of str
+        One line per CRTK-named topic skipped for its type.
+    """
+    crtk: list[str] = []
+    notes: list[str] = []
+    for topic, msgtype, _ in found:
+        p = parse_topic(topic)
+        if p is None:
+            continue
+        mt = normalize_type(msgtype)
+        if mt in ACCEPTS[p[1]]:
+            crtk.append(topic)
+        else:
+            notes.append(f"{topic}: type {mt} is not one of {', '.join(ACCEPTS[p[1]])}; skipped")
+    return crtk, notes
