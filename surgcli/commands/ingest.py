@@ -7,6 +7,9 @@ from pathlib import Path
 import typer
 
 from surgcli.commands._common import check_binary_stdout, handle_errors, track
+from surgcli.formats import names as _format_names
+
+FORMAT_NAMES = _format_names()
 
 
 @handle_errors
@@ -15,7 +18,7 @@ def ingest_cli(
                                          "kinematics file; dVRK CSV files; …", show_default=False),
     output: str = typer.Option("-", "-o", "--output", help="Output .parquet file, or - for stdout."),
     format: str | None = typer.Option(None, "--format", "-f",
-                                      help="Input format (default: auto-detect). See `surg ingest --help`."),
+                                      help="Input format (default: auto-detect): " + ", ".join(FORMAT_NAMES) + "."),
     lenient: bool = typer.Option(False, "--lenient",
                                  help="Clip or skip malformed lines instead of failing; counts go to stderr."),
     arm: str | None = typer.Option(None, "--arm", help="Arm name for files whose name does not say it (dVRK CSV)."),
