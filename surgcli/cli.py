@@ -27,9 +27,16 @@ eval_app = typer.Typer(help="Score segmentations, trials, tracking and skills.",
 COMMANDS: list[tuple[str, str, str]] = [
     ("ingest", "ingest", "ingest_cli"),
     ("info", "info", "info_cli"),
+    ("score-cut", "score_cut", "score_cut_cli"),
+    ("plot", "plot", "plot_cli"),
 ]
 #: Subcommands of ``surg eval``.
-EVAL_COMMANDS: list[tuple[str, str, str]] = []
+EVAL_COMMANDS: list[tuple[str, str, str]] = [
+    ("repeatability", "eval_trials", "repeatability_cli"),
+    ("tracking", "eval_trials", "tracking_cli"),
+    ("insertion", "eval_trials", "insertion_cli"),
+    ("skills", "eval_trials", "skills_cli"),
+]
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,47 @@
+"""``surg plot``: figures of trajectories, DMP rollouts and scored cuts (needs surgcli[plot])."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import fail, handle_errors, parse_floats
+
+
+@handle_errors
+def plot_cli(
+    kind: str = typer.Argument(..., help="trajectories (DEMOS [SEGMENTS]), rollout (ROLLOUT DEMOS) or "
+                               "score-cut (CUT)."),
+    inputs: list[str] = typer.Argument(..., help="Input files for the kind.", show_default=False),
+    output: str = typer.Option(..., "-o", "--output", help="Output figure: .png, .svg or .pdf."),
+    demo: str | None = typer.Option(None, "--demo", help="Demo to draw (default: the first)."),
+    arm: str | None = typer.Option(None, "--arm", help="Arm to draw (default: the first)."),
+    action: list[str] | None = typer.Option(None, "--action", help="rollout: action(s) to draw (default: all)."),
+    t_range: str | None = typer.Option(None, "--t-range", help="rollout: part of the demonstration, T0,T1 (s)."),
+    size: str | None = typer.Option(None, "--size", help="Figure size W,H in inches (default 10,6; score-cut 7,7)."),
+    dpi: int = typer.Option(100, "--dpi", help="Pixels per inch."),
+    center: str | None = typer.Option(None, "--center", help="score-cut: pattern centre X,Y, metres."),
+    diameter: float = typer.Option(0.05, "--diameter", help="score-cut: pattern diameter, metres."),
+    tolerance: float = typer.Option(0.002, "--tolerance", help="score-cut: tolerance, metres."),
+    scale: float | None = typer.Option(None, "--scale", help="score-cut images: metres per pixel."),
+    hsv_low: str | None = typer.Option(None, "--hsv-low", help="score-cut photo: lower H,S,V."),
+    hsv_high: str | None = typer.Option(None, "--hsv-high", help="score-cut photo: upper H,S,V."),
+) -> None:
+    """Draw a figure: trajectories coloured by segment, a DMP rollout over its demonstration, or a scored cut."""
+    from surgcli.plotting import plot, require_matplotlib
+
+    require_matplotlib()
+    if dpi <= 0 or dpi > 1000:
+        raise fail(f"--dpi: expected 1 to 1000, got {dpi}", 2)
+    sz = parse_floats(size, 2, "--size")
+    if sz is not None and not all(0 < v <= 50 for v in sz):
+        raise fail(f"--size: expected inches between 0 and 50, got {size}", 2)
+    tr = parse_floats(t_range, 2, "--t-range")
+    c = parse_floats(center, 2, "--center")
+    lo = parse_floats(hsv_low, 3, "--hsv-low")
+    hi = parse_floats(hsv_high, 3, "--hsv-high")
+    cut = {}
+    if kind == "score-cut":
+        cut = {"center": (c[0], c[1]) if c else None, "diameter": diameter, "tolerance": tolerance,
+               "scale": scale, "hsv_low": tuple(lo) if lo else None, "hsv_high": tuple(hi) if hi else None}
+    plot(kind, inputs, output, demo=demo, arm=arm, actions=action or None,
+         t_range=(tr[0], tr[1]) if tr else None, size=(sz[0], sz[1]) if sz else None, dpi=dpi, **cut)

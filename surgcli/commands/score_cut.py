@@ -1,0 +1,50 @@
+"""``surg score-cut``: the FLS pattern-cutting quality Q (seed 000, Eq. 1)."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import echo_json, fail, handle_errors, parse_floats, print_table
+
+
+@handle_errors
+def score_cut_cli(
+    cut: str = typer.Argument(..., help="The cut: a CSV polyline x,y in metres (implicitly closed), a binary "
+                              "mask image (white = piece), or a photo with --hsv-low/--hsv-high."),
+    center: str | None = typer.Option(None, "--center", help="Pattern centre X,Y in metres, in the cut's "
+                                      "coordinates (images: (col, row)·scale). Default: the piece's centroid."),
+    diameter: float = typer.Option(0.05, "--diameter", help="Pattern diameter, metres (FLS: 0.05)."),
+    tolerance: float = typer.Option(0.002, "--tolerance", help="Band not penalised either side of the line, "
+                                    "metres (FLS: 0.002)."),
+    scale: float | None = typer.Option(None, "--scale", help="Images: metres per pixel (0.0001 = 10 px/mm)."),
+    hsv_low: str | None = typer.Option(None, "--hsv-low", help="Photo: lower H,S,V of the piece (OpenCV: H 0-179)."),
+    hsv_high: str | None = typer.Option(None, "--hsv-high", help="Photo: upper H,S,V of the piece; a hue below "
+                                        "the low one wraps around 180."),
+    json_: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    overlay: str | None = typer.Option(None, "--overlay", help="Write a picture of the cut with E_I (red) and "
+                                       "E_O (blue) shaded to this .png/.jpg file."),
+) -> None:
+    """Score a pattern cut: Q = 100·(1 − (E_I + E_O)/A), clamped to [0, 100] (q) and as is (q_raw)."""
+    from pathlib import Path
+
+    from surgcli.scoring import overlay_image, score_cut, write_image
+
+    if overlay is not None and Path(overlay).suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise fail(f"--overlay: expected a file name ending in .png or .jpg, got {overlay}", 2)
+    c = parse_floats(center, 2, "--center")
+    lo = parse_floats(hsv_low, 3, "--hsv-low")
+    hi = parse_floats(hsv_high, 3, "--hsv-high")
+    result = score_cut(cut, center=(c[0], c[1]) if c else None, diameter=diameter, tolerance=tolerance,
+                       scale=scale, hsv_low=tuple(lo) if lo else None, hsv_high=tuple(hi) if hi else None)
+    if overlay is not None:
+        write_image(overlay_image(result), overlay)
+    d = result.to_dict()
+    if json_:
+        echo_json(d)
+        return
+    p = d["pattern"]
+    rows = [["q", d["q"]], ["q_raw", d["q_raw"]], ["e_inner_mm2", d["e_inner_mm2"]],
+            ["e_outer_mm2", d["e_outer_mm2"]], ["annulus_mm2", d["annulus_mm2"]], ["piece_mm2", d["piece_mm2"]],
+            ["center_m", f"{p['center'][0]:.6g}, {p['center'][1]:.6g}"], ["diameter_m", p["diameter"]],
+            ["tolerance_m", p["tolerance"]], ["input", d["input"]]]
+    print_table(f"score-cut: {cut}", ["field", "value"], rows)
