@@ -154,7 +154,8 @@ def merge_streams(streams: list[Stream], clock: str | None = None, rate_hz: floa
         quat_cols = {c for g in s.quaternions for c in g}
         plain = [c for c in s.columns if c not in quat_cols]
         if plain:
-            vals = interp_linear(t_src, np.column_stack([s.columns[c] for c in plain]), np.clip(t_dst, t_src[0], t_src[-1]))
+            src = np.column_stack([s.columns[c] for c in plain])
+            vals = interp_linear(t_src, src, np.clip(t_dst, t_src[0], t_src[-1]))
             for k, c in enumerate(plain):
                 v = vals[:, k]
                 v[~ok] = np.nan

@@ -60,8 +60,8 @@ def make(out: Path) -> None:
     rv = 2 * np.arctan2(m["qz"], m["qw"])
     lines = ["time_ms,tip_x,tip_y,tip_z,rot_x,rot_y,rot_z,grip"]
     for i in range(len(t)):
-        lines.append(",".join([f"{t[i] * 1000:.1f}"] + [repr(float(v)) for v in
-                                                        (m["x"][i], m["y"][i], m["z"][i], 0.0, 0.0, rv[i], m["jaw"][i])]))
+        vals = (m["x"][i], m["y"][i], m["z"][i], 0.0, 0.0, rv[i], m["jaw"][i])
+        lines.append(",".join([f"{t[i] * 1000:.1f}"] + [repr(float(v)) for v in vals]))
     (d / "custom.csv").write_text("\n".join(lines) + "\n")
     (d / "custom.map.json").write_text(json.dumps({
         "time": {"column": "time_ms", "unit": "ms"}, "arm": "psm1", "frame": "ECM",

@@ -26,8 +26,10 @@ def ingest_cli(
                                      help="Topic of a single dVRK CSV whose name does not say it "
                                           "(measured_cp, setpoint_cp, measured_js, jaw/measured_js …)."),
     column_map: Path | None = typer.Option(None, "--column-map",
-                                           help="JSON file mapping schema columns to CSV columns (dVRK CSV layout c)."),
-    demo: str | None = typer.Option(None, "--demo", help="Demo id for a single recording (default: from the file name)."),
+                                           help="JSON file mapping schema columns to CSV columns "
+                                                "(dVRK CSV layout c)."),
+    demo: str | None = typer.Option(None, "--demo",
+                                    help="Demo id for a single recording (default: from the file name)."),
     clock: str | None = typer.Option(None, "--clock", help="ROS bags: topic whose stamps are the rows "
                                      "(default: the first arm's measured_cp), e.g. /PSM1/measured_js."),
     rate: float | None = typer.Option(None, "--rate", help="ROS bags: resample onto a regular clock at HZ. "

@@ -169,7 +169,8 @@ def test_bad_csvs(tmp_path: Path):
            ",".join(f"field.pose.orientation.{a}" for a in "xyzw")
     f = d / "PSM1-measured_cp.csv"
     f.write_text(head + "\n10,0,10,ECM,0,0,0,0,0,0,1\n20,0,20,ECM,abc,0,0,0,0,0,1\n")
-    with pytest.raises(DataError, match=r"PSM1-measured_cp\.csv:3: column 'field\.pose\.position\.x': expected a number"):
+    want = r"PSM1-measured_cp\.csv:3: column 'field\.pose\.position\.x': expected a number"
+    with pytest.raises(DataError, match=want):
         ingest([d])
     f.write_text(head + "\n10,0,10,ECM,0,0,0,0,0,0,1\n20,0,20,ECM,0,0,0,0,0,0,1,5\n")
     with pytest.raises(DataError, match=r"csv:3: expected 11 columns, found 12"):
