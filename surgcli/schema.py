@@ -134,7 +134,7 @@ _REQUIRED: dict[str, dict[str, str]] = {
     "frames": {"demo": _STRING, "frame": _INT, "t": _FLOAT, "left": _STRING, "right": _STRING},
 }
 _OPTIONAL: dict[str, dict[str, str]] = {
-    "demonstrations": {"stamp_ns": _INT, "gesture": _STRING, "instruction": _STRING,
+    "demonstrations": {"stamp_ns": _INT, "gesture": _STRING, "gesture_index": _INT, "instruction": _STRING,
                        "reward": _FLOAT, "discount": _FLOAT,
                        "is_first": _BOOL, "is_last": _BOOL, "is_terminal": _BOOL},
     "segments": {"index": _INT, "t_start": _FLOAT, "t_stop": _FLOAT, "method": _STRING,

@@ -281,14 +281,16 @@ class JigsawsFormat(Format):
                                 "trial": int(m["trial"]) if m else None, "skill": None, "grs": None,
                                 "grs_items": None, "kinematics": str(path)}
         gesture = np.full(n, None, dtype=object)
+        gesture_index = np.full(n, -1, dtype=np.int64)  # transcription line of each frame; -1: none
         if task_dir is not None:
             tr = task_dir / "transcriptions" / f"{name}.txt"
             if tr.is_file():
                 segs, fixed = parse_transcription(tr.read_text(errors="replace"), n, tr, options.lenient)
                 if fixed:
                     notes.append(f"{tr}: clipped or skipped {fixed} transcription lines (--lenient)")
-                for s, e, g in segs:
+                for k, (s, e, g) in enumerate(segs):
                     gesture[s:e] = g
+                    gesture_index[s:e] = k
                 info["transcription"] = str(tr)
             else:
                 notes.append(f"{name}: no transcription; gestures are null")
@@ -307,6 +309,7 @@ class JigsawsFormat(Format):
                                 "t": np.arange(n, dtype=np.float64) / RATE_HZ}
         cols.update(columns_from_kinematics(data))
         cols["gesture"] = gesture
+        cols["gesture_index"] = gesture_index
         df = pd.DataFrame(cols)
         units = {"position": "m", "velocity": "m/s", "angular_velocity": "rad/s", "jaw": "rad"}
         arm_meta = {a: {"name": ARM_NAMES[a], "frame": "JIGSAWS " + ("MTM" if a.startswith("mtm") else "PSM")
