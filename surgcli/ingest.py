@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -112,7 +113,8 @@ def assemble(demos: Iterable[Demo], fmt: Format, sources: Sequence[str | Path],
 
 def ingest(sources: Sequence[str | Path], format: str | None = None,
            options: ReadOptions | None = None,
-           on_item: Callable[[Iterable[Item]], Iterable[Item]] | None = None) -> Table:
+           on_item: Callable[[Iterable[Item]], Iterable[Item]] | None = None,
+           jobs: int = 1, scheduler: str | None = None) -> Table:
     """Read ``sources`` into one demonstrations table.
 
     Parameters
@@ -126,16 +128,147 @@ def ingest(sources: Sequence[str | Path], format: str | None = None,
         Reader options (``lenient`` and format extras).
     on_item : callable, optional
         Wraps the item iterator (used by the CLI for a progress bar).
+    jobs, scheduler : optional
+        Read items in ``jobs`` local processes (0: every core) or on a Dask
+        scheduler (:mod:`surgcli.parallel`); the table is the same.
 
     Returns
     -------
     Table
         Validated-on-write demonstrations table (``write_table`` checks it).
     """
+    import functools
+
+    from surgcli.parallel import map_items, resolve_jobs, resolve_scheduler
+
     opts = options or ReadOptions()
     fmt, items = plan(sources, format, opts)
-    it: Iterable[Item] = on_item(items) if on_item else items
     demos: list[Demo] = []
-    for item in it:
-        demos.extend(read_item(fmt.name, item, opts))
+    if resolve_jobs(jobs) == 1 and resolve_scheduler(scheduler) is None:
+        it: Iterable[Item] = on_item(items) if on_item else items
+        for item in it:
+            demos.extend(read_item(fmt.name, item, opts))
+    else:
+        for got in map_items(functools.partial(read_item, fmt.name, options=opts), items, jobs=jobs,
+                             scheduler=scheduler, describe=_item_name):
+            demos.extend(got)
     return assemble(demos, fmt, sources, opts)
+
+
+# --- streaming, parallel ingest (surg ingest --jobs/--scheduler/--keep-going) ----
+
+def _item_name(item: Item) -> str:
+    return item.name
+
+
+@dataclass
+class Part:
+    """One demo read and checked by a worker: its rows as Arrow and its metadata entries."""
+
+    name: str
+    table: Any
+    info: dict[str, Any]
+    arms: dict[str, Any]
+    rate_hz: float | None
+    notes: list[str]
+
+
+def read_parts(format_name: str, item: Item, options: ReadOptions, kind: str = "demonstrations") -> list[Part]:
+    """Read one item and check each demo against the schema (a plain function for workers).
+
+    Returns
+    -------
+    list of Part
+        One per demo, in the format's order; ``table`` is the demo's rows as a
+        pyarrow Table with its ``demo`` column, validated by
+        :func:`surgcli.schema.to_arrow`.
+    """
+    from surgcli.schema import to_arrow
+
+    parts = []
+    for d in read_item(format_name, item, options):
+        meta = new_metadata(kind, demos={d.name: d.info})
+        table = to_arrow(demo_frame(d), meta, d.name).replace_schema_metadata(None)
+        parts.append(Part(d.name, table, d.info, d.arms, d.rate_hz, list(d.notes)))
+    return parts
+
+
+@dataclass
+class IngestReport:
+    """What :func:`ingest_to` wrote."""
+
+    items: int
+    demos: list[str]
+    rows: int
+    failures: list[Any]
+
+
+def ingest_to(sources: Sequence[str | Path], output: str | Path, format: str | None = None,
+              options: ReadOptions | None = None, jobs: int = 1, scheduler: str | None = None,
+              keep_going: bool = False, on_progress: Callable[[int, int], None] | None = None) -> IngestReport:
+    """Read ``sources`` and write the demonstrations table to ``output`` item by item.
+
+    Memory holds only the items in flight (one with ``jobs=1``), never the
+    whole table: each item's demos are checked in the worker and written at
+    once (a row group per demo to a ``.parquet`` file or ``-``, a partition per
+    demo to a dataset folder ``DIR/``). The table data are the same for any
+    ``jobs`` or ``scheduler``, in the order of the items, and the same as
+    :func:`ingest` followed by :func:`surgcli.schema.write_table`.
+
+    Parameters
+    ----------
+    sources, format, options
+        As for :func:`ingest`.
+    output : str or path
+        ``.parquet`` file, ``-`` (stdout) or dataset folder (ends in ``/``).
+    jobs : int
+        Local worker processes (1: this process; 0: every core).
+    scheduler : str, optional
+        Dask scheduler address (default ``$SURG_SCHEDULER``).
+    keep_going : bool
+        Skip items that fail (each reported), write the rest, then raise.
+    on_progress : callable, optional
+        ``on_progress(done, total)`` over items.
+
+    Raises
+    ------
+    DataError
+        A bad item (naming it); with ``keep_going``, after writing, naming
+        every skipped item (exit 1).
+    """
+    import functools
+
+    from surgcli.parallel import Failure, check_failures, imap_items
+    from surgcli.partitioned import TableWriter
+
+    opts = options or ReadOptions()
+    fmt, items = plan(sources, format, opts)
+    kind = getattr(fmt, "kind", "demonstrations")
+    source = fmt.source_metadata([Path(s) for s in sources], opts)
+    demos_meta: dict[str, Any] = {}
+    arms_meta: dict[str, Any] = {}
+    rates: set[float | None] = set()
+    failures: list[Failure] = []
+    fn = functools.partial(read_parts, fmt.name, options=opts, kind=kind)
+    with TableWriter(output) as writer:
+        for parts in imap_items(fn, items, jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                                describe=_item_name, on_progress=on_progress, failures=failures):
+            for p in parts:
+                if p.name in demos_meta:
+                    raise DataError(f"demo {p.name!r} appears twice in the sources")
+                for note in p.notes:
+                    log.info(note)
+                demos_meta[p.name] = p.info
+                for a, m in p.arms.items():
+                    arms_meta.setdefault(a, m)
+                rates.add(p.rate_hz)
+                writer.write(p.table, new_metadata(kind, source=source, rate_hz=p.rate_hz, arms=p.arms,
+                                                   demos={p.name: p.info}))
+        if not demos_meta:
+            check_failures(failures, len(items), "recordings", written=False)
+            raise DataError("no demonstrations were read")
+        meta = new_metadata(kind, source=source, rate_hz=rates.pop() if len(rates) == 1 else None,
+                            arms=arms_meta, demos=demos_meta)
+        writer.close(meta)
+    check_failures(failures, len(items), "recordings")
+    return IngestReport(items=len(items), demos=list(demos_meta), rows=writer.rows, failures=failures)

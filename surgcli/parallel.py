@@ -63,13 +63,16 @@ class Results(list, Generic[R]):  # type: ignore[type-arg]
         check_failures(self.failures, self.total, what)
 
 
-def check_failures(failures: list[Failure], total: int, what: str = "items") -> None:
-    """Raise one :class:`DataError` line naming every failed item (after ``--keep-going``)."""
+def check_failures(failures: list[Failure], total: int, what: str = "items", written: bool = True) -> None:
+    """Raise one :class:`DataError` line naming every failed item (after ``--keep-going``).
+
+    ``written=False`` says that nothing was written (every item failed).
+    """
     if not failures:
         return
     names = ", ".join(f.item for f in failures[:10]) + (" …" if len(failures) > 10 else "")
-    raise DataError(f"{len(failures)} of {total} {what} failed and were skipped (--keep-going): {names}; "
-                    "the rest were written")
+    rest = "the rest were written" if written else "nothing was written"
+    raise DataError(f"{len(failures)} of {total} {what} failed and were skipped (--keep-going): {names}; {rest}")
 
 
 def resolve_jobs(jobs: int | None) -> int:

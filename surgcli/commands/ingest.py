@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from surgcli.commands._common import check_binary_stdout, handle_errors, track
+from surgcli.commands._common import check_binary_stdout, handle_errors
+from surgcli.commands._scale import jobs_option, keep_going_option, progress, scheduler_option
 from surgcli.formats import names as _format_names
 
 FORMAT_NAMES = _format_names()
@@ -16,7 +17,8 @@ FORMAT_NAMES = _format_names()
 def ingest_cli(
     sources: list[Path] = typer.Argument(..., help="Files or folders: a JIGSAWS root, task folder or "
                                          "kinematics file; dVRK CSV files; …", show_default=False),
-    output: str = typer.Option("-", "-o", "--output", help="Output .parquet file, or - for stdout."),
+    output: str = typer.Option("-", "-o", "--output", help="Output .parquet file, - for stdout, or a folder DIR/ "
+                                "for a Hive-partitioned dataset (one partition per demo)."),
     format: str | None = typer.Option(None, "--format", "-f",
                                       help="Input format (default: auto-detect): " + ", ".join(FORMAT_NAMES) + "."),
     lenient: bool = typer.Option(False, "--lenient",
@@ -40,11 +42,13 @@ def ingest_cli(
     state_names: str | None = typer.Option(None, "--state-names",
                                            help="RLDS: names for the state columns, e.g. pitch,yaw,translation,clamp."),
     action_names: str | None = typer.Option(None, "--action-names", help="RLDS: names for the action columns."),
+    jobs: int = jobs_option("recordings"),
+    keep_going: bool = keep_going_option("recordings"),
+    scheduler: str | None = scheduler_option(),
 ) -> None:
     """Read recordings into the demonstrations table (schema v1, docs/schema.md)."""
     from surgcli.formats.base import ReadOptions
-    from surgcli.ingest import ingest
-    from surgcli.schema import write_table
+    from surgcli.ingest import ingest_to
 
     check_binary_stdout(output)
     extra = {k: v for k, v in {"arm": arm, "topic": topic, "column_map": column_map, "demo": demo,
@@ -53,6 +57,6 @@ def ingest_cli(
                                "action_names": action_names.split(",") if action_names else None}.items()
              if v is not None}
     opts = ReadOptions(lenient=lenient, extra=extra)
-    table = ingest(sources, format=format, options=opts,
-                   on_item=lambda items: track(items, total=len(items), description="ingest"))
-    write_table(table.df, table.meta, output)
+    with progress("ingest") as on_progress:  # streamed item by item: memory holds the items in flight
+        ingest_to(sources, output, format=format, options=opts, jobs=jobs, scheduler=scheduler,
+                  keep_going=keep_going, on_progress=on_progress)
