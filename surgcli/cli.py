@@ -27,6 +27,9 @@ eval_app = typer.Typer(help="Score segmentations, trials, tracking and skills.",
 COMMANDS: list[tuple[str, str, str]] = [
     ("ingest", "ingest", "ingest_cli"),
     ("info", "info", "info_cli"),
+    ("learn-dmp", "learn_dmp", "learn_dmp_cli"),
+    ("rollout", "rollout", "rollout_cli"),
+    ("export", "export", "export_cli"),
     ("score-cut", "score_cut", "score_cut_cli"),
     ("plot", "plot", "plot_cli"),
 ]

@@ -1,0 +1,38 @@
+"""``surg rollout``: roll out an action (or a chain of actions) of a library as a demonstrations table."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import check_binary_stdout, handle_errors, parse_floats
+
+
+@handle_errors
+def rollout_cli(
+    library: str = typer.Argument(..., help="Action library (.json or .parquet)."),
+    output: str = typer.Option(..., "-o", "--output", help="TRAJ.parquet (- for stdout)."),
+    action: str | None = typer.Option(None, "--action", help="Name of the action to roll out."),
+    sequence: str | None = typer.Option(None, "--sequence",
+                                        help="A,B,C: chain actions, each starting at rest where the last ended."),
+    start: str | None = typer.Option(None, "--start", help="x,y,z,qx,qy,qz,qw[,jaw] in world coordinates."),
+    goal: str | None = typer.Option(None, "--goal",
+                                    help="x,y,z[,qx,qy,qz,qw[,jaw]] in the action's reference frame."),
+    frame: str | None = typer.Option(None, "--frame", help="x,y,z,qx,qy,qz,qw: new pose of the reference frame."),
+    dt: float | None = typer.Option(None, "--dt", help="Sample interval, s (default: the demonstration's)."),
+    duration: float | None = typer.Option(None, "--duration", help="Duration, s (default: the demonstration's)."),
+    keep_speed: bool = typer.Option(False, "--keep-speed",
+                                    help="Scale time by the start-goal distance to keep the demonstrated speed."),
+) -> None:
+    """Roll out DMP actions to new starts, goals and object frames; write a demonstrations table."""
+    from surgcli.dmp import rollout_file
+    from surgcli.errors import UsageError
+
+    if duration is not None and keep_speed:
+        raise UsageError("--duration and --keep-speed are exclusive")
+    st = parse_floats(start, (7, 8), "--start")
+    gl = parse_floats(goal, (3, 7, 8), "--goal")
+    fr = parse_floats(frame, 7, "--frame")
+    seq = [s.strip() for s in sequence.split(",") if s.strip()] if sequence else None
+    check_binary_stdout(output)
+    rollout_file(library, output, action=action, sequence=seq, start=st, goal=gl, frame=fr, dt=dt,
+                 duration=duration, keep_speed=keep_speed)

@@ -1,0 +1,456 @@
+"""Action libraries (seed paper 001, Table 1): descriptors, JSON and Parquet files.
+
+A library is a list of :class:`ActionDescriptor` plus the DMP constants they
+were learned with. Two file forms hold exactly the same content and convert
+into each other losslessly (weights bit-exact):
+
+JSON
+    ``{"schema": "surgcli.action-library", "schema_version": 1, "dmp": {...},
+    "meta": {...}, "actions": [{"name", "label", "arm", "tau", "n_basis",
+    "start", "goal", "weights": {"position", "orientation", "gripper"},
+    "target_object", "reference_frame", "source", "fit"}]}``. Floats are
+    written with Python's shortest round-trip representation.
+Parquet
+    One row per action, list columns for vectors and weight matrices, ``fit``
+    as a JSON string; the schema metadata key ``surgcli.action-library`` holds
+    ``{"schema", "schema_version", "dmp", "meta"}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from surgcli.errors import DataError, UsageError
+
+SCHEMA = "surgcli.action-library"
+SCHEMA_VERSION = 1
+META_KEY = SCHEMA.encode()
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class ActionDescriptor:
+    """One learned action: DMP weights, start and goal, timing, frame and provenance.
+
+    Attributes
+    ----------
+    name : str
+        Unique in its library (``{demo}/{index}[/{arm}]``).
+    label : str
+        The segment label (gesture, motion sequence …).
+    arm : str
+        Arm prefix of the demonstrations (``psmr``).
+    tau : float
+        Duration, s: time of the segment's last sample minus its first.
+    n_basis : int
+    start_position, goal_position : ndarray, shape (3,), metres
+        In the reference frame.
+    start_orientation, goal_orientation : ndarray, shape (4,)
+        ``qx qy qz qw`` in the reference frame.
+    start_gripper, goal_gripper : float or None, radians
+    weights_position : ndarray, shape (n_basis, 3)
+    weights_orientation : ndarray, shape (n_basis, 3)
+    weights_gripper : ndarray, shape (n_basis, 1), or None
+    target_object : str or None
+        Label of the object whose frame the action is expressed in.
+    frame_name : str
+        ``"world"`` or the object label.
+    frame_pose : ndarray, shape (7,)
+        The reference frame's pose in the demonstration's base frame at the
+        segment's first sample (identity for ``world``).
+    source : dict
+        ``demo``, ``start``, ``stop`` (frames, stop exclusive), ``samples``.
+    fit : dict
+        Reproduction errors (``position_p95_m`` …) and ``extent_m``.
+    """
+
+    name: str
+    label: str
+    arm: str
+    tau: float
+    n_basis: int
+    start_position: FloatArray
+    start_orientation: FloatArray
+    start_gripper: float | None
+    goal_position: FloatArray
+    goal_orientation: FloatArray
+    goal_gripper: float | None
+    weights_position: FloatArray
+    weights_orientation: FloatArray
+    weights_gripper: FloatArray | None
+    target_object: str | None = None
+    frame_name: str = "world"
+    frame_pose: FloatArray = field(default_factory=lambda: np.array([0.0, 0, 0, 0, 0, 0, 1]))
+    source: dict[str, Any] = field(default_factory=dict)
+    fit: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The action as the JSON object of the library format."""
+        return {
+            "name": self.name, "label": self.label, "arm": self.arm, "tau": float(self.tau),
+            "n_basis": int(self.n_basis),
+            "start": {"position": _fl(self.start_position), "orientation": _fl(self.start_orientation),
+                      "gripper": _f(self.start_gripper)},
+            "goal": {"position": _fl(self.goal_position), "orientation": _fl(self.goal_orientation),
+                     "gripper": _f(self.goal_gripper)},
+            "weights": {"position": self.weights_position.tolist(),
+                        "orientation": self.weights_orientation.tolist(),
+                        "gripper": None if self.weights_gripper is None else self.weights_gripper.tolist()},
+            "target_object": self.target_object,
+            "reference_frame": {"name": self.frame_name, "pose": _fl(self.frame_pose)},
+            "source": dict(self.source),
+            "fit": dict(self.fit),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str) -> ActionDescriptor:
+        """Parse and check one action object; ``where`` names it in errors."""
+        if not isinstance(d, dict):
+            raise DataError(f"{where}: expected an object, got {type(d).__name__}")
+        name = _get(d, "name", where)
+        w = f"{where} ({name!r})"
+        n = _get(d, "n_basis", w)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise DataError(f"{w}: 'n_basis' should be a positive integer, got {n!r}")
+        start, goal, weights = _get(d, "start", w), _get(d, "goal", w), _get(d, "weights", w)
+        frame = _get(d, "reference_frame", w)
+        for key, obj in (("start", start), ("goal", goal), ("weights", weights), ("reference_frame", frame)):
+            if not isinstance(obj, dict):
+                raise DataError(f"{w}: '{key}' should be an object, got {type(obj).__name__}")
+        tau = _num(_get(d, "tau", w), f"{w}: 'tau'")
+        if not tau > 0:
+            raise DataError(f"{w}: 'tau' should be a positive duration in s, got {tau!r}")
+        wg = weights.get("gripper")
+        return cls(
+            name=str(name), label=str(_get(d, "label", w)), arm=str(_get(d, "arm", w)), tau=tau, n_basis=n,
+            start_position=_arr(_get(start, "position", w + ": start"), (3,), f"{w}: start.position"),
+            start_orientation=_arr(_get(start, "orientation", w + ": start"), (4,), f"{w}: start.orientation"),
+            start_gripper=_optnum(start.get("gripper"), f"{w}: start.gripper"),
+            goal_position=_arr(_get(goal, "position", w + ": goal"), (3,), f"{w}: goal.position"),
+            goal_orientation=_arr(_get(goal, "orientation", w + ": goal"), (4,), f"{w}: goal.orientation"),
+            goal_gripper=_optnum(goal.get("gripper"), f"{w}: goal.gripper"),
+            weights_position=_arr(_get(weights, "position", w + ": weights"), (n, 3), f"{w}: weights.position"),
+            weights_orientation=_arr(_get(weights, "orientation", w + ": weights"), (n, 3),
+                                     f"{w}: weights.orientation"),
+            weights_gripper=None if wg is None else _arr(wg, (n, 1), f"{w}: weights.gripper"),
+            target_object=None if d.get("target_object") is None else str(d["target_object"]),
+            frame_name=str(frame.get("name", "world")),
+            frame_pose=_arr(_get(frame, "pose", w + ": reference_frame"), (7,), f"{w}: reference_frame.pose"),
+            source=dict(d.get("source") or {}),
+            fit=dict(d.get("fit") or {}),
+        )
+
+
+@dataclass
+class Library:
+    """An action library: actions plus the DMP constants (``dmp``) and free ``meta``."""
+
+    actions: list[ActionDescriptor]
+    dmp: dict[str, Any] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def names(self) -> list[str]:
+        return [a.name for a in self.actions]
+
+    def get(self, name: str, source: str = "library") -> ActionDescriptor:
+        """The action called ``name``; :class:`UsageError` listing a few names if absent."""
+        for a in self.actions:
+            if a.name == name:
+                return a
+        some = ", ".join(self.names()[:5]) + (", …" if len(self.actions) > 5 else "")
+        raise UsageError(f"{source}: no action {name!r}; the library has {len(self.actions)} actions ({some})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "dmp": self.dmp, "meta": self.meta,
+                "actions": [a.to_dict() for a in self.actions]}
+
+
+# --- helpers --------------------------------------------------------------------
+
+def _f(v: float | None) -> float | None:
+    return None if v is None else float(v)
+
+
+def _fl(a: FloatArray) -> list[float]:
+    return [float(x) for x in np.asarray(a, dtype=float).ravel()]
+
+
+def _get(d: dict[str, Any], key: str, where: str) -> Any:
+    if key not in d:
+        raise DataError(f"{where}: missing field {key!r}")
+    return d[key]
+
+
+def _num(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise DataError(f"{where}: expected a number, got {v!r}")
+    return float(v)
+
+
+def _optnum(v: Any, where: str) -> float | None:
+    return None if v is None else _num(v, where)
+
+
+def _arr(v: Any, shape: tuple[int, ...], where: str) -> FloatArray:
+    try:
+        a = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{where}: expected numbers of shape {shape}, got {str(v)[:40]}") from None
+    if a.shape != shape:
+        raise DataError(f"{where}: expected shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise DataError(f"{where}: expected finite numbers, found NaN or inf")
+    return a
+
+
+def _check_dup(lib: Library, source: str) -> None:
+    seen: set[str] = set()
+    for a in lib.actions:
+        if a.name in seen:
+            raise DataError(f"{source}: action name {a.name!r} appears twice")
+        seen.add(a.name)
+
+
+def check_library_path(path: str | os.PathLike[str]) -> str:
+    """The library format of an output path, ``"json"`` or ``"parquet"``; ``-`` is JSON."""
+    p = str(path)
+    if p == "-" or p.lower().endswith(".json"):
+        return "json"
+    if p.lower().endswith(".parquet"):
+        return "parquet"
+    raise UsageError(f"{p}: expected a library path ending in .json or .parquet")
+
+
+# --- JSON -----------------------------------------------------------------------
+
+def library_from_dict(d: Any, source: str = "<library>") -> Library:
+    """Check and parse the JSON object of a library."""
+    if not isinstance(d, dict) or d.get("schema") != SCHEMA:
+        raise DataError(f"{source}: not an action library (expected \"schema\": \"{SCHEMA}\")")
+    version = d.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DataError(f"{source}: schema_version {version!r} is not supported; this surgcli reads "
+                        f"{SCHEMA_VERSION}")
+    acts = d.get("actions")
+    if not isinstance(acts, list):
+        raise DataError(f"{source}: 'actions' should be a list")
+    dmp = d.get("dmp") or {}
+    if not isinstance(dmp, dict):
+        raise DataError(f"{source}: 'dmp' should be an object")
+    for k in ("alpha", "beta", "alpha_x", "overlap"):
+        if k in dmp:
+            _num(dmp[k], f"{source}: dmp.{k}")
+    lib = Library([ActionDescriptor.from_dict(a, f"{source}: action {i}") for i, a in enumerate(acts)],
+                  dmp=dict(dmp), meta=dict(d.get("meta") or {}))
+    _check_dup(lib, source)
+    return lib
+
+
+def dumps_json(lib: Library) -> str:
+    """The JSON text of a library (deterministic; floats round-trip exactly)."""
+    return json.dumps(lib.to_dict(), indent=1, allow_nan=False) + "\n"
+
+
+# --- Parquet --------------------------------------------------------------------
+
+def _to_arrow(lib: Library) -> Any:
+    import pyarrow as pa
+
+    f64, lst = pa.float64(), pa.list_(pa.float64())
+    mat = pa.list_(lst)
+    acts = lib.actions
+    cols = {
+        "name": pa.array([a.name for a in acts], pa.string()),
+        "label": pa.array([a.label for a in acts], pa.string()),
+        "arm": pa.array([a.arm for a in acts], pa.string()),
+        "tau": pa.array([float(a.tau) for a in acts], f64),
+        "n_basis": pa.array([int(a.n_basis) for a in acts], pa.int64()),
+        "start_position": pa.array([_fl(a.start_position) for a in acts], lst),
+        "start_orientation": pa.array([_fl(a.start_orientation) for a in acts], lst),
+        "start_gripper": pa.array([_f(a.start_gripper) for a in acts], f64),
+        "goal_position": pa.array([_fl(a.goal_position) for a in acts], lst),
+        "goal_orientation": pa.array([_fl(a.goal_orientation) for a in acts], lst),
+        "goal_gripper": pa.array([_f(a.goal_gripper) for a in acts], f64),
+        "weights_position": pa.array([a.weights_position.tolist() for a in acts], mat),
+        "weights_orientation": pa.array([a.weights_orientation.tolist() for a in acts], mat),
+        "weights_gripper": pa.array([None if a.weights_gripper is None else a.weights_gripper.tolist()
+                                     for a in acts], mat),
+        "target_object": pa.array([a.target_object for a in acts], pa.string()),
+        "reference_frame": pa.array([a.frame_name for a in acts], pa.string()),
+        "reference_frame_pose": pa.array([_fl(a.frame_pose) for a in acts], lst),
+        "source_demo": pa.array([_opt_str(a.source.get("demo")) for a in acts], pa.string()),
+        "source_start": pa.array([a.source.get("start") for a in acts], pa.int64()),
+        "source_stop": pa.array([a.source.get("stop") for a in acts], pa.int64()),
+        "source": pa.array([json.dumps(a.source, allow_nan=False) for a in acts], pa.string()),
+        "fit": pa.array([json.dumps(a.fit, allow_nan=False) for a in acts], pa.string()),
+    }
+    header = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "dmp": lib.dmp, "meta": lib.meta}
+    table = pa.table(cols)
+    return table.replace_schema_metadata({META_KEY: json.dumps(header, allow_nan=False).encode()})
+
+
+def _opt_str(v: Any) -> str | None:
+    return None if v is None else str(v)
+
+
+def _from_arrow(table: Any, source: str) -> Library:
+    md = table.schema.metadata or {}
+    raw = md.get(META_KEY)
+    if raw is None:
+        raise DataError(f"{source}: not an action library (no '{SCHEMA}' key in the Parquet metadata)")
+    try:
+        header = json.loads(raw)
+    except json.JSONDecodeError:
+        raise DataError(f"{source}: the '{SCHEMA}' metadata is not valid JSON") from None
+    need = ["name", "label", "arm", "tau", "n_basis", "start_position", "start_orientation", "start_gripper",
+            "goal_position", "goal_orientation", "goal_gripper", "weights_position", "weights_orientation",
+            "weights_gripper", "target_object", "reference_frame", "reference_frame_pose", "source", "fit"]
+    for c in need:
+        if c not in table.column_names:
+            raise DataError(f"{source}: action library table has no column {c!r}")
+    cols = {c: table.column(c).to_pylist() for c in need}
+    actions = []
+    for i in range(table.num_rows):
+        r = {c: cols[c][i] for c in need}
+        try:
+            src = json.loads(r["source"]) if r["source"] else {}
+            fit = json.loads(r["fit"]) if r["fit"] else {}
+        except json.JSONDecodeError:
+            raise DataError(f"{source}: row {i}: 'source' or 'fit' is not valid JSON") from None
+        actions.append({
+            "name": r["name"], "label": r["label"], "arm": r["arm"], "tau": r["tau"], "n_basis": r["n_basis"],
+            "start": {"position": r["start_position"], "orientation": r["start_orientation"],
+                      "gripper": r["start_gripper"]},
+            "goal": {"position": r["goal_position"], "orientation": r["goal_orientation"],
+                     "gripper": r["goal_gripper"]},
+            "weights": {"position": r["weights_position"], "orientation": r["weights_orientation"],
+                        "gripper": r["weights_gripper"]},
+            "target_object": r["target_object"],
+            "reference_frame": {"name": r["reference_frame"], "pose": r["reference_frame_pose"]},
+            "source": src, "fit": fit,
+        })
+    d = {**header, "actions": actions} if isinstance(header, dict) else header
+    return library_from_dict(d, source)
+
+
+# --- files ----------------------------------------------------------------------
+
+def read_library(path: str | os.PathLike[str]) -> Library:
+    """Read a library from ``.json`` or ``.parquet`` (by content: ``PAR1`` magic or JSON).
+
+    Raises
+    ------
+    UsageError
+        The file does not exist.
+    DataError
+        Not a library, an unsupported version, or a malformed action (the
+        message names the action and field).
+    """
+    from surgcli.io import is_stdio, read_input_bytes
+
+    src = "<stdin>" if is_stdio(path) else str(path)
+    fh = read_input_bytes(path)
+    try:
+        data = fh.read()
+    finally:
+        fh.close()
+    if data[:4] == b"PAR1":
+        import io
+
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(io.BytesIO(data))
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+        return _from_arrow(table, src)
+    try:
+        d = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise DataError(f"{src}: not an action library (neither JSON nor Parquet)") from None
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{src}:{exc.lineno}: not valid JSON ({exc.msg}, column {exc.colno})") from None
+    return library_from_dict(d, src)
+
+
+def write_library(lib: Library, path: str | os.PathLike[str]) -> None:
+    """Write ``lib`` atomically; the suffix (``.json``/``.parquet``) picks the form, ``-`` is JSON on stdout."""
+    from surgcli.io import atomic_output
+
+    kind = check_library_path(path)
+    _check_dup(lib, str(path))
+    for a in lib.actions:
+        for k, v in a.fit.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise DataError(f"{path}: action {a.name!r}: fit.{k} is {v} (not representable in JSON)")
+    if kind == "json":
+        text = dumps_json(lib)
+        with atomic_output(path, binary=False) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+        return
+    import pyarrow.parquet as pq
+
+    table = _to_arrow(lib)
+    with atomic_output(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+
+
+def convert_library(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Library:
+    """``surg export LIBRARY -o OUT.json|OUT.parquet``: convert losslessly (the output suffix decides)."""
+    check_library_path(dst)
+    lib = read_library(src)
+    write_library(lib, dst)
+    return lib
+
+
+def summarize(lib: Library) -> dict[str, Any]:
+    """Summary of a library for ``surg info``.
+
+    Returns
+    -------
+    dict
+        ``kind`` ("action-library"), ``schema_version``, ``n_actions``,
+        ``labels`` and ``arms`` (counts), ``demos``, ``n_basis``, the DMP gains,
+        the median position p95 and orientation max reproduction errors, and
+        ``actions``: one small dict per action.
+    """
+    acts = lib.actions
+    labels: dict[str, int] = {}
+    arms: dict[str, int] = {}
+    for a in acts:
+        labels[a.label] = labels.get(a.label, 0) + 1
+        arms[a.arm] = arms.get(a.arm, 0) + 1
+    p95 = [a.fit.get("position_p95_m") for a in acts if a.fit.get("position_p95_m") is not None]
+    om = [a.fit.get("orientation_max_rad") for a in acts if a.fit.get("orientation_max_rad") is not None]
+    out: dict[str, Any] = {
+        "kind": "action-library",
+        "schema_version": SCHEMA_VERSION,
+        "n_actions": len(acts),
+        "labels": dict(sorted(labels.items())),
+        "arms": arms,
+        "demos": len({a.source.get("demo") for a in acts}),
+        "n_basis": sorted({a.n_basis for a in acts}),
+        "target_objects": sorted({a.target_object for a in acts if a.target_object}),
+        "dmp": {k: lib.dmp[k] for k in ("alpha", "beta", "alpha_x") if k in lib.dmp},
+        "median_position_p95_mm": float(np.median(p95) * 1e3) if p95 else None,
+        "median_orientation_max_deg": float(np.degrees(np.median(om))) if om else None,
+        "actions": [
+            {"name": a.name, "label": a.label, "arm": a.arm, "tau_s": float(a.tau),
+             "target": a.target_object or "",
+             "position_p95_mm": (a.fit["position_p95_m"] * 1e3 if a.fit.get("position_p95_m") is not None
+                                 else None),
+             "orientation_max_deg": (math.degrees(a.fit["orientation_max_rad"])
+                                     if a.fit.get("orientation_max_rad") is not None else None)}
+            for a in acts
+        ],
+    }
+    return out
