@@ -1,0 +1,156 @@
+"""``--jobs``, ``--keep-going``, ``--scheduler`` and ``-o DIR/`` through the CLI, on real JIGSAWS files."""
+
+from __future__ import annotations
+
+import io
+import logging
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from surgcli import schema
+from surgcli.cli import app
+from surgcli.ingest import ingest
+
+JIGSAWS_DEMOS = ["Knot_Tying_B001", "Knot_Tying_D004", "Knot_Tying_I004",
+                 "Suturing_B002", "Suturing_D005", "Suturing_H002"]
+
+
+def run_ok(runner, args):
+    r = runner.invoke(app, [str(a) for a in args])
+    assert r.exit_code == 0, r.output
+    return r
+
+
+def same_table(a: Path, b: Path) -> None:
+    """The same table data (Arrow values and types, in order) and the same metadata."""
+    ta, ma = schema.read_arrow(a)
+    tb, mb = schema.read_arrow(b)
+    assert ta.schema.remove_metadata().equals(tb.schema.remove_metadata())
+    assert ta.equals(tb)
+    assert ma == mb
+
+
+@pytest.fixture(scope="module")
+def jigsaws_jobs1(jigsaws_root, tmp_path_factory):
+    from typer.testing import CliRunner
+
+    out = tmp_path_factory.mktemp("j1") / "j1.parquet"
+    r = CliRunner().invoke(app, ["ingest", str(jigsaws_root), "-o", str(out), "--jobs", "1"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_ingest_jobs_2_equals_jobs_1_on_the_jigsaws_root(runner, jigsaws_root, jigsaws_jobs1, tmp_path):
+    run_ok(runner, ["ingest", jigsaws_root, "-o", tmp_path / "j2.parquet", "--jobs", "2"])
+    same_table(jigsaws_jobs1, tmp_path / "j2.parquet")
+    t = schema.read_table(tmp_path / "j2.parquet")
+    assert list(dict.fromkeys(t.df["demo"])) == JIGSAWS_DEMOS
+    # Known answer: one row per line of each kinematics file.
+    n = sum(len(p.read_text().splitlines()) for p in sorted(jigsaws_root.glob("*/kinematics/AllGestures/*.txt")))
+    assert len(t.df) == n
+
+
+def test_streamed_ingest_equals_the_in_memory_library_path(jigsaws_root, jigsaws_jobs1, tmp_path):
+    table = ingest([jigsaws_root])
+    schema.write_table(table.df, table.meta, tmp_path / "mem.parquet")
+    same_table(jigsaws_jobs1, tmp_path / "mem.parquet")
+    par = ingest([jigsaws_root], jobs=2)
+    assert par.df.equals(table.df) and par.meta == table.meta
+
+
+def test_jobs_0_and_a_dataset_folder_give_the_same_table(runner, jigsaws_root, jigsaws_jobs1, tmp_path):
+    run_ok(runner, ["ingest", jigsaws_root, "-o", f"{tmp_path}/ds/", "-j", "0"])
+    assert sorted(p.name for p in (tmp_path / "ds").iterdir()) == sorted(
+        ["_surgcli.json"] + [f"demo={d}" for d in JIGSAWS_DEMOS])
+    same_table(jigsaws_jobs1, tmp_path / "ds")
+    r = run_ok(runner, ["info", tmp_path / "ds"])  # other commands read the folder as it is
+    assert "demonstrations" in r.output
+
+
+def test_jobs_2_to_stdout(runner, jigsaws_root, jigsaws_jobs1):
+    r = runner.invoke(app, ["ingest", str(jigsaws_root / "Knot_Tying"), "-j", "2"])
+    assert r.exit_code == 0, r.stderr
+    got = pq.read_table(io.BytesIO(r.stdout_bytes)).to_pandas()
+    want = schema.read_table(jigsaws_jobs1).df
+    want = want[want["demo"].str.startswith("Knot_Tying")].reset_index(drop=True)
+    assert got.equals(want)
+
+
+@pytest.fixture()
+def corrupt_root(jigsaws_root, tmp_path):
+    """A JIGSAWS root whose Suturing_D005 kinematics has a non-number on line 100."""
+    root = tmp_path / "jig"
+    for src in jigsaws_root.rglob("*"):
+        if src.is_dir() or src.suffix == ".avi":
+            continue
+        dest = root / src.relative_to(jigsaws_root)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if src.name == "Suturing_D005.txt" and "kinematics" in src.parts:
+            lines = src.read_text().splitlines(keepends=True)
+            lines[99] = lines[99].replace(lines[99].split()[3], "garbage", 1)
+            dest.write_text("".join(lines))
+        else:
+            dest.symlink_to(src)
+    return root
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_one_corrupt_recording_fails_the_run_naming_it(runner, corrupt_root, tmp_path, jobs):
+    out = tmp_path / "out.parquet"
+    r = runner.invoke(app, ["ingest", str(corrupt_root), "-o", str(out), "-j", jobs])
+    assert r.exit_code == 1
+    errors = [e for e in r.stderr.strip().splitlines() if e.startswith("surg: error: ")]
+    assert len(errors) == 1 and r.stderr.strip().splitlines()[-1] == errors[0]
+    assert "Suturing_D005.txt:100: column 4: expected a number, found 'garbage'" in errors[0]
+    assert not out.exists() and list(tmp_path.glob(".out*")) == []
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_keep_going_skips_the_corrupt_recording_writes_the_rest_and_exits_1(runner, corrupt_root, jigsaws_jobs1,
+                                                                          tmp_path, jobs):
+    out = tmp_path / "out.parquet"
+    r = runner.invoke(app, ["ingest", str(corrupt_root), "-o", str(out), "-j", jobs, "--keep-going"])
+    assert r.exit_code == 1
+    err = r.stderr.strip().splitlines()
+    assert any(e.startswith("surg: warning: skipped Suturing_D005:") for e in err)
+    assert err[-1] == ("surg: error: 1 of 6 recordings failed and were skipped (--keep-going): Suturing_D005; "
+                       "the rest were written")
+    got = schema.read_table(out)
+    assert list(dict.fromkeys(got.df["demo"])) == [d for d in JIGSAWS_DEMOS if d != "Suturing_D005"]
+    want = schema.read_table(jigsaws_jobs1).df
+    want = want[want["demo"] != "Suturing_D005"].reset_index(drop=True)
+    assert got.df.equals(want)
+    assert set(got.meta["demos"]) == set(want["demo"])
+
+
+def test_bad_jobs_and_missing_dask_are_usage_errors(runner, jigsaws_root, tmp_path, monkeypatch):
+    out = tmp_path / "x.parquet"
+    r = runner.invoke(app, ["ingest", str(jigsaws_root), "-o", str(out), "--jobs", "-1"])
+    assert r.exit_code == 2 and not out.exists()
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    r = runner.invoke(app, ["ingest", str(jigsaws_root), "-o", str(out), "--scheduler", "tcp://127.0.0.1:8786"])
+    assert r.exit_code == 2 and not out.exists()
+    assert r.stderr.strip().splitlines() == [
+        "surg: error: --scheduler tcp://127.0.0.1:8786: running on a Dask cluster needs dask.distributed; "
+        "install surgcli[dask] (pip install 'surgcli[dask]')"]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
+                                      "(optional extra surgcli[dask])")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+        yield c.scheduler_address
+
+
+def test_ingest_on_a_local_dask_cluster_equals_local(runner, jigsaws_root, jigsaws_jobs1, cluster, tmp_path,
+                                                     monkeypatch):
+    run_ok(runner, ["ingest", jigsaws_root, "-o", tmp_path / "d.parquet", "--scheduler", cluster])
+    same_table(jigsaws_jobs1, tmp_path / "d.parquet")
+    monkeypatch.setenv("SURG_SCHEDULER", cluster)
+    run_ok(runner, ["ingest", jigsaws_root, "-o", f"{tmp_path}/dd/"])
+    same_table(jigsaws_jobs1, tmp_path / "dd")
