@@ -275,8 +275,8 @@ def decode_messages(msgtype: str, messages: Sequence[bytes], ros1: bool, where: 
     lengths = np.fromiter((len(m) for m in messages), dtype=np.int64, count=n)
     stamp = np.zeros(n, dtype=np.int64)
     cols: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    frame_ids: list[str] = []
-    names: tuple[str, ...] | None = None
+    frame_first: dict[str, int] = {}
+    names_first: list[Any] = [n, ()]
     stamped = mt.endswith("Stamped") or mt == "sensor_msgs/JointState"
     order = np.argsort(lengths, kind="stable")
     sorted_len = lengths[order]
@@ -284,12 +284,12 @@ def decode_messages(msgtype: str, messages: Sequence[bytes], ros1: bool, where: 
     groups = np.split(order, bounds) if n else []
 
     def put(rows: np.ndarray, lay: _Layout, data: np.ndarray | bytes) -> None:
-        nonlocal names
         m = len(rows)
-        if lay.frame_id not in frame_ids:
-            frame_ids.append(lay.frame_id)
-        if names is None and mt == "sensor_msgs/JointState":
-            names = lay.names
+        r0 = int(rows.min())
+        if r0 < frame_first.get(lay.frame_id, n):
+            frame_first[lay.frame_id] = r0
+        if r0 < names_first[0]:
+            names_first[:] = [r0, lay.names]
         for key, (off, dt, k) in lay.numeric.items():
             arr = np.ndarray(shape=(m, k), dtype=dt, buffer=data, offset=off, strides=(lay.size, int(dt[-1])))
             if key in ("sec", "nsec"):
@@ -326,7 +326,7 @@ def decode_messages(msgtype: str, messages: Sequence[bytes], ros1: bool, where: 
                     if b > a:
                         same &= (sub[:, a:b] == sub[0, a:b]).all(axis=1)
             rows = todo[same]
-            if same.all():
+            if len(rows) == len(g):
                 put(g[rows], lay, data)
             else:
                 put(g[rows], lay, b"".join(messages[g[i]] for i in rows))
@@ -339,7 +339,8 @@ def decode_messages(msgtype: str, messages: Sequence[bytes], ros1: bool, where: 
         for rows, vals in parts:
             out[rows, : vals.shape[1]] = vals
         arrays[key] = out
-    return Decoded(stamp_ns=stamp, arrays=arrays, frame_ids=frame_ids, names=names or ())
+    frame_ids = sorted(frame_first, key=frame_first.__getitem__)
+    return Decoded(stamp_ns=stamp, arrays=arrays, frame_ids=frame_ids, names=tuple(names_first[1]))
 
 
 # --- topics to columns ----------------------------------------------------------
