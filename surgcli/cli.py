@@ -30,11 +30,13 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("learn-dmp", "learn_dmp", "learn_dmp_cli"),
     ("rollout", "rollout", "rollout_cli"),
     ("export", "export", "export_cli"),
+    ("segment", "segment", "segment_cli"),
     ("score-cut", "score_cut", "score_cut_cli"),
     ("plot", "plot", "plot_cli"),
 ]
 #: Subcommands of ``surg eval``.
 EVAL_COMMANDS: list[tuple[str, str, str]] = [
+    ("segments", "eval_segments", "eval_segments_cli"),
     ("repeatability", "eval_trials", "repeatability_cli"),
     ("tracking", "eval_trials", "tracking_cli"),
     ("insertion", "eval_trials", "insertion_cli"),

@@ -83,22 +83,34 @@ class MotionParams:
     hold_speed : float
         Mean tool speed (m/s) below which a segment without gripper events is
         labelled ``hold`` rather than ``move``.
+    velocity_deadband : float
+        Smoothed velocity components within ± this (m/s) count as zero, so
+        stopping and starting are sign changes too.
+    acceleration_deadband : float
+        Accelerations along the path within ± this (m/s²) count as zero.
+    snap : float
+        A motion candidate moves to the frame of strongest change within ±
+        this (s): smoothing delays sign changes, the change itself is sharper.
     """
 
     smoothing: float = 0.4
     window: float = 1.25
     velocity_scale: float = 0.02
     jaw_scale: float = 0.5
-    threshold: float = 1.5
+    threshold: float = 1.25
     gripper_bonus: float = 0.5
     min_duration: float = 2.5
     jaw_closed: float = -0.5
     jaw_open: float = -0.2
     jaw_smoothing: float = 0.1
     hold_speed: float = 0.005
+    velocity_deadband: float = 0.002
+    acceleration_deadband: float = 0.01
+    snap: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("smoothing", "jaw_smoothing", "threshold", "gripper_bonus", "hold_speed"):
+        for name in ("smoothing", "jaw_smoothing", "threshold", "gripper_bonus", "hold_speed",
+                     "velocity_deadband", "acceleration_deadband", "snap"):
             if getattr(self, name) < 0:
                 raise UsageError(f"motion parameter {name}: expected a value >= 0, got {getattr(self, name)}")
         for name in ("window", "velocity_scale", "jaw_scale", "min_duration"):
@@ -258,14 +270,14 @@ def _window_change(x: np.ndarray, w: int) -> np.ndarray:
     return d
 
 
-def _sign_changes(x: np.ndarray) -> np.ndarray:
-    """Indices ``i`` where ``x[i]`` has the opposite sign of ``x[i-1]`` (zeros skipped)."""
-    s = np.sign(x)
-    nz = np.flatnonzero(s != 0)
-    if len(nz) < 2:
-        return np.zeros(0, dtype=np.int64)
-    flips = nz[1:][s[nz[1:]] != s[nz[:-1]]]
-    return flips.astype(np.int64)
+def _sign_changes(x: np.ndarray, deadband: float = 0.0) -> np.ndarray:
+    """Indices ``i`` where the sign of ``x`` changes between ``i-1`` and ``i``.
+
+    Values within ``±deadband`` have sign 0, so a change from moving to still
+    (or back) counts as well as a reversal.
+    """
+    s = np.where(np.abs(x) > deadband, np.sign(x), 0.0)
+    return (np.flatnonzero(s[1:] != s[:-1]) + 1).astype(np.int64)
 
 
 def _select(cands: Sequence[tuple[float, int]], n: int, min_len: int) -> list[int]:
@@ -401,10 +413,11 @@ def motion_boundaries(df_demo: pd.DataFrame, arms: Sequence[str], params: Motion
         feats.append(v / p.velocity_scale)
         vs = _smooth(v, sig)
         for k in range(3):
-            cand_frames.append(_sign_changes(vs[:, k]))                 # velocity sign changes
+            cand_frames.append(_sign_changes(vs[:, k], p.velocity_deadband))   # velocity sign changes
         sp = np.linalg.norm(vs, axis=1)
         speed = np.maximum(speed, sp)
-        cand_frames.append(_sign_changes(np.diff(sp)))  # acceleration sign changes: speed extrema
+        acc = np.diff(sp) * rate                                                # along the path, m/s²
+        cand_frames.append(_sign_changes(acc, p.acceleration_deadband))        # acceleration sign changes
         jc = f"{arm}_jaw"
         if jc in df_demo.columns and np.isfinite(df_demo[jc].to_numpy(dtype=float)).any():
             jaw = _fill(df_demo[jc].to_numpy(dtype=float), jc, demo)
@@ -419,7 +432,11 @@ def motion_boundaries(df_demo: pd.DataFrame, arms: Sequence[str], params: Motion
     strength = _window_change(x, w)
     cands: list[tuple[float, int]] = []
     motion = np.unique(np.concatenate(cand_frames)) if cand_frames else np.zeros(0, np.int64)
+    r = int(round(p.snap * rate))
     for f in motion:
+        if r > 0:
+            lo, hi = max(0, f - r), min(n, f + r + 1)
+            f = lo + int(np.argmax(strength[lo:hi]))
         if strength[f] >= p.threshold:
             cands.append((float(strength[f]), int(f)))
     grip = np.unique(np.concatenate(grip_frames)) if grip_frames else np.zeros(0, np.int64)

@@ -1,0 +1,32 @@
+"""``surg eval segments``: score a segmentation against ground truth."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import echo_json, handle_errors, print_table
+
+_KEYS = ("accuracy", "edit", "f1@10", "f1@25", "f1@50", "boundary_precision", "boundary_recall", "boundary_f1")
+
+
+@handle_errors
+def eval_segments_cli(
+    pred: str = typer.Argument(..., help="Predicted segments table (.parquet)."),
+    gt: str = typer.Argument(..., help="Ground-truth segments table (.parquet)."),
+    json_: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    tolerance: int = typer.Option(15, "--tolerance", help="Boundary tolerance, frames (15 = 0.5 s at 30 Hz)."),
+    arm: str | None = typer.Option(None, "--arm", help="Arm of PRED (and GT) to score when a table has several."),
+) -> None:
+    """Frame accuracy, edit score, F1@{10,25,50} and boundary F1, demo by demo (docs/segmentation.md)."""
+    from surgcli.evaluation.segments import evaluate_segments
+    from surgcli.schema import read_table
+
+    p = read_table(pred, kind="segments")
+    g = read_table(gt, kind="segments")
+    res = evaluate_segments(p.df, g.df, tolerance=tolerance, arm=arm)
+    if json_:
+        echo_json(res)
+        return
+    print_table(f"segments: {pred} vs {gt} ({res['demos']} demos, ±{tolerance} frames)",
+                ["metric", "macro", "micro"], [[k, res[k], res["micro"][k]] for k in _KEYS])
+    print_table("per demo", ["demo", *_KEYS], [[d["demo"], *[d[k] for k in _KEYS]] for d in res["per_demo"]])

@@ -1,0 +1,69 @@
+"""``surg segment``: a demonstrations table in, a segments table out."""
+
+from __future__ import annotations
+
+import typer
+
+from surgcli.commands._common import check_binary_stdout, fail, handle_errors, track
+
+#: Option name → (parameter, method it belongs to).
+_MOTION = ("smoothing", "window", "velocity_scale", "jaw_scale", "threshold", "gripper_bonus",
+           "min_duration", "jaw_closed", "jaw_open", "hold_speed")
+_PHASES = ("eps_gap", "eps_open", "hold_frames", "invert")
+
+
+@handle_errors
+def segment_cli(
+    demos: str = typer.Argument(..., help="Demonstrations table (.parquet, or - for stdin)."),
+    method: str = typer.Option(..., "--method", "-m", help="annotations | motion | phases."),
+    output: str = typer.Option("-", "-o", "--output", help="Output segments .parquet file, or - for stdout."),
+    arm: list[str] = typer.Option([], "--arm", help="Arm to use (repeat for several). motion: cues of all "
+                                  "given arms are combined (default: the PSMs); phases: the arm whose _jaw is "
+                                  "the gripper."),
+    per_arm: bool = typer.Option(False, "--per-arm", help="motion: one segmentation per arm (arm column)."),
+    gripper: str | None = typer.Option(None, "--gripper", help="phases: gripper column (state_3, psm1_jaw …)."),
+    smoothing: float | None = typer.Option(None, help="motion: velocity smoothing σ, s [0.4]."),
+    window: float | None = typer.Option(None, help="motion: before/after window for the change strength, s [1.25]."),
+    velocity_scale: float | None = typer.Option(None, help="motion: velocity change counted as 1, m/s [0.02]."),
+    jaw_scale: float | None = typer.Option(None, help="motion: jaw change counted as 1, rad [0.5]."),
+    threshold: float | None = typer.Option(None, help="motion: minimum change strength of a boundary [1.5]."),
+    gripper_bonus: float | None = typer.Option(None, help="motion: strength added to gripper events [0.5]."),
+    min_duration: float | None = typer.Option(None, help="motion: minimum segment length, s [2.5]."),
+    jaw_closed: float | None = typer.Option(None, help="motion: gripper closed below this jaw angle, rad [-0.5]."),
+    jaw_open: float | None = typer.Option(None, help="motion: gripper open above this jaw angle, rad [-0.2]."),
+    hold_speed: float | None = typer.Option(None, help="motion: 'hold' below this mean speed, m/s [0.005]."),
+    eps_gap: float | None = typer.Option(None, help="phases: closed at or below this gripper value (ε_gap) [0.2]."),
+    eps_open: float | None = typer.Option(None, help="phases: open at or above this gripper value (ε_open) [0.8]."),
+    hold_frames: int | None = typer.Option(None, help="phases: K frames closure/opening must hold [3]."),
+    invert: bool | None = typer.Option(None, "--invert/--no-invert",
+                                       help="phases: the gripper signal grows as it closes."),
+) -> None:
+    """Split demonstrations into segments: annotated gestures, motion sequences or skill phases."""
+    from surgcli.schema import read_table, write_table
+    from surgcli.segmentation import METHODS, params_metadata, segment
+
+    if method not in METHODS:
+        raise fail(f"--method: expected one of {', '.join(METHODS)}, got {method!r}", 2)
+    given = {k: v for k, v in locals().items() if k in _MOTION + _PHASES and v is not None}
+    allowed = {"motion": _MOTION, "phases": _PHASES}.get(method, ())
+    wrong = [k for k in given if k not in allowed]
+    if wrong:
+        opt = "--" + wrong[0].replace("_", "-")
+        owner = "motion" if wrong[0] in _MOTION else "phases"
+        raise fail(f"{opt} applies to --method {owner}, not --method {method}", 2)
+    if per_arm and method != "motion":
+        raise fail(f"--per-arm applies to --method motion, not --method {method}", 2)
+    if gripper is not None and method != "phases":
+        raise fail(f"--gripper applies to --method phases, not --method {method}", 2)
+    check_binary_stdout(output)
+    table = read_table(demos, kind="demonstrations")
+    segs = segment(table.df, method, arms=arm or None, per_arm=per_arm, gripper=gripper,
+                   on_demo=lambda items: track(items, total=len(items), description="segment"), **given)
+    meta = {
+        "kind": "segments",
+        "source": {"demonstrations": demos, "method": method, "arms": arm or None, "gripper": gripper,
+                   "params": params_metadata(method, **given)},
+        "rate_hz": table.meta.get("rate_hz"),
+        "demos": {d: table.meta.get("demos", {}).get(d, {}) for d in segs["demo"].unique()},
+    }
+    write_table(segs, meta, output)
