@@ -290,7 +290,7 @@ def _patch(geom: Any, **kw: Any) -> list[Any]:
 
 
 def plot_score_cut(result: CutScore, size: tuple[float, float] = (7.0, 7.0), dpi: int = DEFAULT_DPI) -> Figure:
-    """The cut, C_I and C_O, with E_I (red) and E_O (blue) shaded; axes in mm.
+    """The cut, C_I and C_O, with E_I (red) and E_O (orange) shaded; axes in mm.
 
     Parameters
     ----------
@@ -302,7 +302,7 @@ def plot_score_cut(result: CutScore, size: tuple[float, float] = (7.0, 7.0), dpi
     ax = fig.add_subplot(1, 1, 1)
     for p in _patch(g["piece"], facecolor="0.85", edgecolor="0.3", lw=1.0, label="piece"):
         ax.add_patch(p)
-    for key, color, name in (("e_inner", "tab:red", "E_I"), ("e_outer", "tab:blue", "E_O")):
+    for key, color, name in (("e_inner", "tab:red", "E_I"), ("e_outer", "tab:orange", "E_O")):
         area = result.e_inner_mm2 if key == "e_inner" else result.e_outer_mm2
         for i, p in enumerate(_patch(g[key], facecolor=color, edgecolor="none", alpha=0.55,
                                      label=f"{name} = {area:.1f} mm²")):

@@ -485,13 +485,13 @@ def score_cut(path: str | os.PathLike[str], center: tuple[float, float] | None =
 
 #: BGR colours of the overlay.
 COLOR_E_INNER = (40, 40, 220)    # red: inside C_I, not cut out
-COLOR_E_OUTER = (220, 120, 30)   # blue: cut out beyond C_O
+COLOR_E_OUTER = (0, 150, 255)    # orange: cut out beyond C_O
 COLOR_BAND = (60, 170, 60)       # green: C_I and C_O
 COLOR_PATTERN = (0, 0, 0)
 
 
 def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[np.uint8]:
-    """A picture of the cut with E_I (red) and E_O (blue) shaded, C_I and C_O in green.
+    """A picture of the cut with E_I (red) and E_O (orange) shaded, C_I and C_O in green.
 
     For an image input the picture is the image itself; for a polyline, the
     piece drawn in grey on white at ``px_per_mm`` (default: 10, or less to
@@ -561,8 +561,9 @@ def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[n
         cv2.polylines(img, outer, True, color, 1, cv2.LINE_AA, shift=4)
     text = f"Q = {result.q:.2f}   E_I = {result.e_inner_mm2:.1f} mm2   E_O = {result.e_outer_mm2:.1f} mm2"
     scale_txt = max(0.35, min(1.0, img.shape[1] / 1400.0))
-    cv2.putText(img, text, (8, int(24 * scale_txt) + 6), cv2.FONT_HERSHEY_SIMPLEX, scale_txt, (0, 0, 0), 1,
-                cv2.LINE_AA)
+    (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale_txt, 1)
+    cv2.rectangle(img, (4, 4), (12 + tw, 12 + th + base), (255, 255, 255), cv2.FILLED)
+    cv2.putText(img, text, (8, 8 + th), cv2.FONT_HERSHEY_SIMPLEX, scale_txt, (0, 0, 0), 1, cv2.LINE_AA)
     return img
 
 

@@ -22,7 +22,7 @@ def score_cut_cli(
                                         "the low one wraps around 180."),
     json_: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     overlay: str | None = typer.Option(None, "--overlay", help="Write a picture of the cut with E_I (red) and "
-                                       "E_O (blue) shaded to this .png/.jpg file."),
+                                       "E_O (orange) shaded to this .png/.jpg file."),
 ) -> None:
     """Score a pattern cut: Q = 100·(1 − (E_I + E_O)/A), clamped to [0, 100] (q) and as is (q_raw)."""
     from pathlib import Path
