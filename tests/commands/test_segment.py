@@ -1,0 +1,113 @@
+"""`surg segment` through the CLI, checked via the library."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from surgcli.cli import app
+from surgcli.schema import read_table
+from surgcli.segmentation import segment
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory, sample_data: Path) -> Path:
+    from surgcli.ingest import ingest
+    from surgcli.schema import write_table
+
+    out = tmp_path_factory.mktemp("seg") / "demos.parquet"
+    t = ingest([sample_data / "jigsaws"])
+    write_table(t.df, t.meta, out)
+    return out
+
+
+def _one_error(r, message: str) -> None:
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("surg: error:")]
+    assert len(errors) == 1 and message in errors[0], r.stderr
+    assert "Traceback" not in r.output + r.stderr
+
+
+def test_annotations_match_the_library_and_ground_truth(runner, demos: Path, tmp_path: Path, sample_data: Path):
+    import json
+
+    out = tmp_path / "ann.parquet"
+    r = runner.invoke(app, ["segment", str(demos), "--method", "annotations", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    t = read_table(out, kind="segments")
+    want = segment(read_table(demos).df, "annotations")
+    pd.testing.assert_frame_equal(t.df.reset_index(drop=True), want.reset_index(drop=True), check_dtype=False)
+    assert t.meta["source"]["method"] == "annotations" and t.meta["rate_hz"] == 30.0
+    truth = json.loads((sample_data / "jigsaws" / "GROUND_TRUTH.json").read_text())
+    checked = 0
+    for name, info in truth["trials"].items():
+        got = t.df[t.df["demo"] == name]
+        assert [list(x) for x in zip(got["start"], got["stop"], got["label"], strict=True)] == \
+            info.get("segments", [])
+        checked += bool(info.get("segments"))
+    assert checked == 3
+
+
+def test_motion_options_reach_the_library(runner, demos: Path, tmp_path: Path):
+    out = tmp_path / "mot.parquet"
+    r = runner.invoke(app, ["segment", str(demos), "-m", "motion", "--arm", "psmr", "--min-duration", "1.0",
+                            "--threshold", "1.0", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    t = read_table(out, kind="segments")
+    want = segment(read_table(demos).df, "motion", arms=["psmr"], min_duration=1.0, threshold=1.0)
+    assert t.df[["demo", "start", "stop", "label"]].values.tolist() == \
+        want[["demo", "start", "stop", "label"]].values.tolist()
+    assert (t.df["arm"] == "psmr").all()
+    assert t.meta["source"]["params"]["min_duration"] == 1.0
+    assert t.meta["source"]["params"]["window"] == 1.25          # defaults recorded too
+    r = runner.invoke(app, ["segment", str(demos), "-m", "motion", "--per-arm", "-o", str(tmp_path / "pa.parquet")])
+    assert r.exit_code == 0, r.stderr
+    pa = read_table(tmp_path / "pa.parquet").df
+    assert set(pa["arm"]) == {"psml", "psmr"}
+
+
+def test_phases_on_the_clamp_sample(runner, sample_data: Path, tmp_path: Path):
+    import json
+
+    out = tmp_path / "ph.parquet"
+    src = sample_data / "segment" / "clamp.parquet"
+    r = runner.invoke(app, ["segment", str(src), "-m", "phases", "--gripper", "state_3", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    got = read_table(out).df
+    truth = json.loads((sample_data / "segment" / "GROUND_TRUTH.json").read_text())
+    for name, info in truth.items():
+        g = got[got["demo"] == name]
+        assert [list(x) for x in zip(g["start"], g["stop"], g["label"], strict=True)] == info["phases"]
+    r = runner.invoke(app, ["segment", str(src), "-m", "phases", "--gripper", "state_3", "--hold-frames", "1",
+                            "-o", str(tmp_path / "k1.parquet")])
+    assert r.exit_code == 0
+    assert len(read_table(tmp_path / "k1.parquet").df) > len(got)     # the flicker now splits the transfer
+
+
+BAD = {
+    "no such file": (["segment", "missing.parquet", "-m", "annotations"], 2, "no such file"),
+    "unknown method": (["segment", "DEMOS", "-m", "kmeans"], 2, "--method: expected one of annotations"),
+    "option of another method": (["segment", "DEMOS", "-m", "motion", "--eps-gap", "0.1"], 2,
+                                 "--eps-gap applies to --method phases"),
+    "unknown arm": (["segment", "DEMOS", "-m", "motion", "--arm", "psm3"], 2, "--arm psm3: no such arm"),
+    "missing gripper column": (["segment", "DEMOS", "-m", "phases", "--gripper", "state_3"], 2,
+                               "--gripper state_3: no such column"),
+    "bad parameter": (["segment", "DEMOS", "-m", "motion", "--min-duration", "0"], 2, "min_duration"),
+    "not demonstrations": (["segment", "SEGS", "-m", "annotations"], 1, "expected a demonstrations table"),
+    "not parquet": (["segment", "TEXT", "-m", "annotations"], 1, "not a readable Parquet file"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input(case, runner, demos: Path, tmp_path: Path, sample_data: Path):
+    args, code, message = BAD[case]
+    text = tmp_path / "x.parquet"
+    text.write_text("not parquet\n")
+    subst = {"DEMOS": str(demos), "SEGS": str(sample_data / "segment" / "clamp_phases.parquet"), "TEXT": str(text)}
+    out = tmp_path / "out.parquet"
+    r = runner.invoke(app, [subst.get(a, a) for a in args] + ["-o", str(out)])
+    assert r.exit_code == code, (r.exit_code, r.stderr)
+    _one_error(r, message)
+    assert not out.exists()
+    assert not list(tmp_path.glob(".out.parquet.*"))
