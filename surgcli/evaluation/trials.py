@@ -164,7 +164,9 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends (rounding aside)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return lo, hi
 
 
 def decide(rho: float, rho_low: float = RHO_LOW, rho_high: float = RHO_HIGH, level: str = "state") -> str:
@@ -408,9 +410,9 @@ def relative_pose_errors(p_a: NDArray[np.floating], q_a: NDArray[np.floating], p
     for name, a, k in (("p_a", p_a, 3), ("q_a", q_a, 4), ("p_b", p_b, 3), ("q_b", q_b, 4)):
         if np.ndim(a) != 2 or np.shape(a)[1] != k:
             raise ValueError(f"relative_pose_errors: {name}: expected shape (n, {k}), got {np.shape(a)}")
-    rb = Rotation.from_quat(np.asarray(q_b, dtype=float))
-    ra = Rotation.from_quat(np.asarray(q_a, dtype=float))
-    p = rb.inv().apply(np.asarray(p_a, dtype=float) - np.asarray(p_b, dtype=float))
+    rb = Rotation.from_quat(np.array(q_b, dtype=float))
+    ra = Rotation.from_quat(np.array(q_a, dtype=float))
+    p = rb.inv().apply(np.array(p_a, dtype=float) - np.array(p_b, dtype=float))
     theta = (rb.inv() * ra).magnitude()
     return np.linalg.norm(p.reshape(-1, 3), axis=1), np.abs(np.asarray(theta, dtype=float).reshape(-1))
 
@@ -434,6 +436,8 @@ def transform_poses(transform: Sequence[float], p: NDArray[np.floating],
     if abs(nq - 1.0) > 1e-3:
         raise UsageError(f"--calibration: the quaternion has norm {nq:.6g} (expected a unit quaternion)")
     r = Rotation.from_quat(t[3:])
+    p = np.array(p, dtype=float)
+    q = np.array(q, dtype=float)
     return r.apply(p) + t[:3], (r * Rotation.from_quat(q)).as_quat()
 
 
