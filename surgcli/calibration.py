@@ -1,0 +1,866 @@
+"""Stereo and camera-to-robot calibration: reading, writing and estimating it.
+
+Formats read (and written, so that each round-trips):
+
+OpenCV FileStorage (YAML or XML)
+    Keys ``K1`` or ``M1``, ``D1``, ``K2`` or ``M2``, ``D2``, ``R``, ``T``,
+    optionally ``R1, R2, P1, P2, Q``, the image size (``image_width`` and
+    ``image_height``, or ``image_size: [w, h]``) and ``rms``. OpenCV's
+    ``stereo_calib`` sample writes these as ``intrinsics.yml`` plus
+    ``extrinsics.yml``; give either file (the other is looked up beside it) or
+    both. OpenCV YAML is *not* YAML 1.1, so it is read with ``cv2.FileStorage``.
+ROS ``camera_info`` YAML pair
+    ``left.yaml`` and ``right.yaml`` as written by ``camera_calibration``: the
+    extrinsics come from the rectification matrices and the right projection
+    matrix, ``R = R2ᵀ R1`` and ``T = R2ᵀ P2[:, :3]⁻¹ P2[:, 3]``.
+Kalibr camchain YAML
+    ``cam0`` and ``cam1`` with ``pinhole`` / ``radtan`` models; ``cam1.T_cn_cnm1``
+    maps cam0 coordinates to cam1 coordinates.
+
+Conventions: ``R, T`` map a point from the left-camera frame to the right one,
+``x_right = R @ x_left + T``; ``T`` and all lengths are in metres; pixels are
+OpenCV pixels (the centre of the top-left pixel is (0, 0)).
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import logging
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from surgcli.errors import DataError, UsageError
+
+log = logging.getLogger("surgcli")
+
+FloatArray = np.ndarray
+
+__all__ = [
+    "StereoCalibration", "CameraModel", "PairError", "StereoCalibrationReport", "PnPResult",
+    "read_calibration", "read_camera", "write_opencv", "write_ros", "write_kalibr",
+    "find_board_corners", "calibrate_stereo", "camera_from_base", "read_pnp_points",
+]
+
+
+# --- data -----------------------------------------------------------------------
+
+@dataclass
+class CameraModel:
+    """One pinhole camera with OpenCV distortion.
+
+    Attributes
+    ----------
+    K : ndarray, shape (3, 3)
+        Camera matrix, pixels.
+    D : ndarray, shape (k,)
+        Distortion coefficients ``k1, k2, p1, p2[, k3 …]``.
+    image_size : tuple of int
+        ``(width, height)`` in pixels, or ``None`` if the file does not say.
+    """
+
+    K: FloatArray
+    D: FloatArray
+    image_size: tuple[int, int] | None = None
+    source: str = ""
+
+
+@dataclass
+class StereoCalibration:
+    """A calibrated stereo pair (metres; ``x_right = R @ x_left + T``).
+
+    Attributes
+    ----------
+    K1, K2 : ndarray, shape (3, 3)
+        Camera matrices of the left and right cameras, pixels.
+    D1, D2 : ndarray, shape (k,)
+        Distortion coefficients (OpenCV order).
+    R : ndarray, shape (3, 3)
+        Rotation from the left-camera frame to the right-camera frame.
+    T : ndarray, shape (3,)
+        Translation, metres.
+    image_size : tuple of int or None
+        ``(width, height)`` of both images.
+    R1, R2, P1, P2, Q : ndarray or None
+        Rectification (``cv2.stereoRectify``); computed on demand by
+        :meth:`rectified` when the file does not hold them.
+    rms : float or None
+        RMS reprojection error of the calibration, pixels.
+    source : str
+        Where it was read from.
+    """
+
+    K1: FloatArray
+    D1: FloatArray
+    K2: FloatArray
+    D2: FloatArray
+    R: FloatArray
+    T: FloatArray
+    image_size: tuple[int, int] | None = None
+    R1: FloatArray | None = None
+    R2: FloatArray | None = None
+    P1: FloatArray | None = None
+    P2: FloatArray | None = None
+    Q: FloatArray | None = None
+    rms: float | None = None
+    source: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.K1 = _mat(self.K1, (3, 3), "K1", self.source)
+        self.K2 = _mat(self.K2, (3, 3), "K2", self.source)
+        self.R = _mat(self.R, (3, 3), "R", self.source)
+        self.D1 = np.asarray(self.D1, dtype=np.float64).ravel()
+        self.D2 = np.asarray(self.D2, dtype=np.float64).ravel()
+        self.T = np.asarray(self.T, dtype=np.float64).ravel()
+        if self.T.shape != (3,):
+            raise DataError(f"{self.source or '<calibration>'}: T: expected 3 numbers, got {self.T.size}")
+        for d, name in ((self.D1, "D1"), (self.D2, "D2")):
+            if d.size not in (0, 4, 5, 8, 12, 14):
+                raise DataError(f"{self.source or '<calibration>'}: {name}: expected 4, 5, 8, 12 or 14 "
+                                f"distortion coefficients, got {d.size}")
+        if not np.isfinite(np.concatenate([self.K1.ravel(), self.K2.ravel(), self.R.ravel(), self.T])).all():
+            raise DataError(f"{self.source or '<calibration>'}: non-finite numbers in K1, K2, R or T")
+        if np.linalg.norm(self.T) == 0:
+            raise DataError(f"{self.source or '<calibration>'}: T is zero (expected the stereo baseline, m)")
+
+    @property
+    def left(self) -> CameraModel:
+        return CameraModel(self.K1, self.D1, self.image_size, self.source)
+
+    @property
+    def right(self) -> CameraModel:
+        return CameraModel(self.K2, self.D2, self.image_size, self.source)
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the camera centres, metres."""
+        return float(np.linalg.norm(self.T))
+
+    def rectified(self) -> StereoCalibration:
+        """This calibration with ``R1, R2, P1, P2, Q`` filled in (``cv2.stereoRectify``).
+
+        Uses the file's own rectification when it has one. Raises
+        :class:`DataError` when the image size is unknown, or for a vertical
+        stereo pair (epipolar lines along columns), which is not supported.
+        """
+        if self.R1 is not None and self.P1 is not None and self.R2 is not None and self.P2 is not None:
+            out = self
+        else:
+            import cv2
+
+            if self.image_size is None:
+                raise DataError(f"{self.source or '<calibration>'}: no image size and no R1/R2/P1/P2; "
+                                "expected image_width/image_height or image_size")
+            R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+                self.K1, self.D1, self.K2, self.D2, tuple(int(v) for v in self.image_size), self.R,
+                self.T.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
+            out = replace(self, R1=R1, R2=R2, P1=P1, P2=P2, Q=Q)
+        assert out.P2 is not None
+        if abs(out.P2[1, 3]) > abs(out.P2[0, 3]):
+            raise DataError(f"{self.source or '<calibration>'}: vertical stereo (baseline along y) is not "
+                            "supported; expected the cameras side by side")
+        return out
+
+    def check_image(self, shape: tuple[int, ...], path: object) -> None:
+        """Raise :class:`DataError` if an image of ``shape`` (rows, cols[, c]) is not the calibrated size."""
+        if self.image_size is None:
+            return
+        w, h = self.image_size
+        if (shape[1], shape[0]) != (w, h):
+            raise DataError(f"{path}: image is {shape[1]}×{shape[0]} but the calibration "
+                            f"{self.source or ''} is for {w}×{h}".replace("  ", " "))
+
+
+def _mat(a: Any, shape: tuple[int, ...], name: str, source: str) -> FloatArray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.size == int(np.prod(shape)):
+        arr = arr.reshape(shape)
+    if arr.shape != shape:
+        raise DataError(f"{source or '<calibration>'}: {name}: expected shape {shape}, got {arr.shape}")
+    return arr
+
+
+# --- reading --------------------------------------------------------------------
+
+def _kind_of_file(path: Path) -> str:
+    """``opencv``, ``ros``, ``kalibr`` or ``opencv-mono`` for a calibration file."""
+    try:
+        head = path.read_bytes()[:4096]
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read the calibration ({exc.strerror})") from None
+    stripped = head.lstrip()
+    if stripped.startswith(b"%YAML") or stripped.startswith(b"<?xml") or stripped.startswith(b"<opencv_storage") \
+            or b"!!opencv-matrix" in head:
+        return "opencv"
+    data = _load_yaml(path)
+    if isinstance(data, dict):
+        if "cam0" in data:
+            return "kalibr"
+        if "camera_matrix" in data and ("image_width" in data or "projection_matrix" in data):
+            return "ros"
+    raise DataError(f"{path}: not a calibration file (expected OpenCV FileStorage YAML/XML, a ROS "
+                    "camera_info YAML or a Kalibr camchain YAML)")
+
+
+def _load_yaml(path: Path) -> Any:
+    import yaml
+
+    try:
+        return yaml.safe_load(path.read_text(errors="replace"))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        raise DataError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
+
+
+def _read_filestorage(path: Path) -> dict[str, Any]:
+    """All the calibration keys of an OpenCV FileStorage file."""
+    import cv2
+
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
+        raise DataError(f"{path}: not a readable OpenCV FileStorage file ({msg})") from None
+    if not fs.isOpened():
+        raise DataError(f"{path}: not a readable OpenCV FileStorage file")
+    out: dict[str, Any] = {}
+    try:
+        root = fs.root()
+        for key in root.keys():
+            node = fs.getNode(key)
+            if node.isMap() or node.type() == cv2.FileNode_MAP:
+                m = node.mat()
+                if m is not None:
+                    out[key] = np.asarray(m, dtype=np.float64)
+            elif node.isSeq():
+                vals = [node.at(i).real() for i in range(node.size())]
+                out[key] = np.asarray(vals, dtype=np.float64)
+            elif node.isInt() or node.isReal():
+                out[key] = node.real()
+            elif node.isString():
+                out[key] = node.string()
+    finally:
+        fs.release()
+    return out
+
+
+def _image_size(keys: dict[str, Any]) -> tuple[int, int] | None:
+    for wk, hk in (("image_width", "image_height"), ("width", "height"), ("imageWidth", "imageHeight")):
+        if wk in keys and hk in keys:
+            return int(keys[wk]), int(keys[hk])
+    for k in ("image_size", "imageSize", "size"):
+        v = keys.get(k)
+        if v is not None and np.size(v) == 2:
+            a = np.asarray(v).ravel()
+            return int(a[0]), int(a[1])
+    return None
+
+
+def _first(keys: dict[str, Any], names: tuple[str, ...]) -> Any:
+    for n in names:
+        if n in keys and not isinstance(keys[n], str):
+            return keys[n]
+    return None
+
+
+def _stereo_from_keys(keys: dict[str, Any], source: str) -> StereoCalibration:
+    missing = []
+    K1 = _first(keys, ("K1", "M1"))
+    K2 = _first(keys, ("K2", "M2"))
+    found = {"K1 (or M1)": K1, "D1": keys.get("D1"), "K2 (or M2)": K2, "D2": keys.get("D2"),
+             "R": keys.get("R"), "T": keys.get("T")}
+    missing = [k for k, v in found.items() if v is None]
+    if missing:
+        raise DataError(f"{source}: calibration lacks {', '.join(missing)} (found keys "
+                        f"{', '.join(sorted(keys)) or 'none'})")
+    rms = keys.get("rms")
+    return StereoCalibration(
+        K1=K1, D1=keys["D1"], K2=K2, D2=keys["D2"], R=keys["R"], T=keys["T"],
+        image_size=_image_size(keys),
+        R1=keys.get("R1"), R2=keys.get("R2"), P1=keys.get("P1"), P2=keys.get("P2"), Q=keys.get("Q"),
+        rms=float(rms) if isinstance(rms, (int, float)) else None, source=source)
+
+
+def _ros_matrix(data: dict[str, Any], key: str, shape: tuple[int, int], path: Path) -> FloatArray:
+    node = data.get(key)
+    if not isinstance(node, dict) or "data" not in node:
+        raise DataError(f"{path}: camera_info has no {key} (expected rows, cols, data)")
+    return _mat(node["data"], shape, key, str(path))
+
+
+def _read_ros(path: Path) -> dict[str, Any]:
+    data = _load_yaml(path)
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: not a ROS camera_info YAML")
+    K = _ros_matrix(data, "camera_matrix", (3, 3), path)
+    dnode = data.get("distortion_coefficients") or {}
+    D = np.asarray(dnode.get("data", []) if isinstance(dnode, dict) else [], dtype=np.float64)
+    model = str(data.get("distortion_model", "plumb_bob"))
+    if model not in ("plumb_bob", "rational_polynomial"):
+        raise DataError(f"{path}: distortion_model {model!r} is not supported (expected plumb_bob or "
+                        "rational_polynomial)")
+    Rr = _ros_matrix(data, "rectification_matrix", (3, 3), path) if "rectification_matrix" in data else np.eye(3)
+    P = _ros_matrix(data, "projection_matrix", (3, 4), path) if "projection_matrix" in data else None
+    size = _image_size(data)
+    return {"K": K, "D": D, "R": Rr, "P": P, "size": size}
+
+
+def _read_kalibr(path: Path) -> StereoCalibration:
+    data = _load_yaml(path)
+    cams = []
+    for name in ("cam0", "cam1"):
+        c = data.get(name) if isinstance(data, dict) else None
+        if not isinstance(c, dict):
+            raise DataError(f"{path}: Kalibr camchain has no {name}")
+        model, dist = c.get("camera_model", "pinhole"), c.get("distortion_model", "radtan")
+        if model != "pinhole" or dist not in ("radtan", "none"):
+            raise DataError(f"{path}: {name}: camera_model {model!r} / distortion_model {dist!r} is not "
+                            "supported (expected pinhole / radtan)")
+        intr = np.asarray(c.get("intrinsics", []), dtype=np.float64)
+        if intr.shape != (4,):
+            raise DataError(f"{path}: {name}.intrinsics: expected [fu, fv, pu, pv], got {intr.tolist()}")
+        K = np.array([[intr[0], 0, intr[2]], [0, intr[1], intr[3]], [0, 0, 1.0]])
+        D = np.asarray(c.get("distortion_coeffs", [0, 0, 0, 0]), dtype=np.float64)
+        res = c.get("resolution")
+        cams.append((K, D, (int(res[0]), int(res[1])) if res is not None and len(res) == 2 else None, c))
+    T_ = np.asarray(cams[1][3].get("T_cn_cnm1"), dtype=np.float64)
+    if T_.shape != (4, 4):
+        raise DataError(f"{path}: cam1.T_cn_cnm1: expected a 4×4 matrix, got shape {T_.shape}")
+    if cams[0][2] != cams[1][2]:
+        raise DataError(f"{path}: cam0 resolution {cams[0][2]} differs from cam1 resolution {cams[1][2]}")
+    return StereoCalibration(K1=cams[0][0], D1=cams[0][1], K2=cams[1][0], D2=cams[1][1], R=T_[:3, :3],
+                             T=T_[:3, 3], image_size=cams[0][2], source=str(path))
+
+
+def _stereo_from_ros(left: Path, right: Path) -> StereoCalibration:
+    a, b = _read_ros(left), _read_ros(right)
+    if b["P"] is None or a["P"] is None:
+        raise DataError(f"{right}: camera_info has no projection_matrix (needed for the stereo extrinsics)")
+    P2 = b["P"]
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])
+    if np.linalg.norm(t) == 0:
+        P1 = a["P"]
+        if np.linalg.norm(np.linalg.solve(P1[:, :3], P1[:, 3])) > 0:
+            raise DataError(f"{left} {right}: the first camera_info is the right camera (its projection_matrix "
+                            "has the baseline); give the left one first")
+        raise DataError(f"{right}: projection_matrix has no baseline (P[0,3] = 0); expected the right camera "
+                        "of a calibrated stereo pair")
+    R = b["R"].T @ a["R"]
+    T = b["R"].T @ t
+    if a["size"] != b["size"]:
+        raise DataError(f"{left} is {a['size']} but {right} is {b['size']} (expected one image size)")
+    return StereoCalibration(K1=a["K"], D1=a["D"], K2=b["K"], D2=b["D"], R=R, T=T, image_size=a["size"],
+                             R1=a["R"], R2=b["R"], P1=a["P"], P2=P2, source=f"{left}+{right}")
+
+
+def read_calibration(paths: str | os.PathLike[str] | list[str | os.PathLike[str]]) -> StereoCalibration:
+    """Read a stereo calibration from one or two files.
+
+    Parameters
+    ----------
+    paths : path or list of path
+        One file (OpenCV FileStorage with all keys, an ``intrinsics.yml`` whose
+        ``extrinsics.yml`` sits beside it or the other way round, a Kalibr
+        camchain), or two files (OpenCV intrinsics + extrinsics, or ROS
+        ``camera_info`` left + right).
+
+    Returns
+    -------
+    StereoCalibration
+
+    Raises
+    ------
+    DataError
+        Unreadable or incomplete file, in one line naming the file and what is missing.
+    """
+    plist = [Path(p) for p in (paths if isinstance(paths, (list, tuple)) else [paths])]
+    if not plist or len(plist) > 2:
+        raise UsageError(f"--calib: expected one or two calibration files, got {len(plist)}")
+    for p in plist:
+        if not p.is_file():
+            raise UsageError(f"{p}: no such calibration file")
+    kinds = [_kind_of_file(p) for p in plist]
+    if len(plist) == 1:
+        p, k = plist[0], kinds[0]
+        if k == "kalibr":
+            return _read_kalibr(p)
+        if k == "ros":
+            raise UsageError(f"{p}: a ROS camera_info describes one camera; give --calib left.yaml --calib right.yaml")
+        keys = _read_filestorage(p)
+        has_intr = _first(keys, ("K1", "M1")) is not None
+        has_extr = "R" in keys and "T" in keys
+        if not (has_intr and has_extr):
+            other_name = {"intrinsics": "extrinsics", "extrinsics": "intrinsics"}.get(p.stem)
+            other = p.with_name(other_name + p.suffix) if other_name else None
+            if other is not None and other.is_file():
+                keys = {**_read_filestorage(other), **keys}
+                return _stereo_from_keys(keys, f"{p}+{other.name}")
+        return _stereo_from_keys(keys, str(p))
+    if kinds == ["ros", "ros"]:
+        return _stereo_from_ros(plist[0], plist[1])
+    if kinds == ["opencv", "opencv"]:
+        keys = {**_read_filestorage(plist[0]), **_read_filestorage(plist[1])}
+        return _stereo_from_keys(keys, f"{plist[0]}+{plist[1]}")
+    raise UsageError(f"--calib: {plist[0]} is {kinds[0]} but {plist[1]} is {kinds[1]}; expected two ROS "
+                     "camera_info files or an OpenCV intrinsics + extrinsics pair")
+
+
+def read_camera(paths: str | os.PathLike[str] | list[str | os.PathLike[str]], camera: str = "left") -> CameraModel:
+    """Read one camera's intrinsics: from a stereo calibration (``camera`` left or right),
+    a single ROS ``camera_info``, or an OpenCV single-camera file (``camera_matrix``,
+    ``distortion_coefficients``, as written by OpenCV's calibration sample).
+    """
+    if camera not in ("left", "right"):
+        raise UsageError(f"--camera: expected left or right, got {camera!r}")
+    plist = [Path(p) for p in (paths if isinstance(paths, (list, tuple)) else [paths])]
+    if len(plist) == 1:
+        p = plist[0]
+        if not p.is_file():
+            raise UsageError(f"{p}: no such calibration file")
+        k = _kind_of_file(p)
+        if k == "ros":
+            r = _read_ros(p)
+            return CameraModel(r["K"], r["D"], r["size"], str(p))
+        if k == "opencv":
+            keys = _read_filestorage(p)
+            if "camera_matrix" in keys:
+                return CameraModel(_mat(keys["camera_matrix"], (3, 3), "camera_matrix", str(p)),
+                                   np.asarray(keys.get("distortion_coefficients", []), dtype=np.float64).ravel(),
+                                   _image_size(keys), str(p))
+            if _first(keys, ("K1", "M1")) is not None and not ("R" in keys and "T" in keys) \
+                    and not p.with_name("extrinsics" + p.suffix).is_file():
+                name = ("K1", "M1", "D1") if camera == "left" else ("K2", "M2", "D2")
+                K = _first(keys, name[:2])
+                if K is None or name[2] not in keys:
+                    raise DataError(f"{p}: no {camera} camera ({'/'.join(name)})")
+                return CameraModel(_mat(K, (3, 3), name[0], str(p)), np.ravel(keys[name[2]]),
+                                   _image_size(keys), str(p))
+    stereo = read_calibration(plist)
+    return stereo.left if camera == "left" else stereo.right
+
+
+# --- writing --------------------------------------------------------------------
+
+def write_opencv(calib: StereoCalibration, path: str | os.PathLike[str], split: bool = False,
+                 rectification: bool = True) -> None:
+    """Write OpenCV FileStorage YAML (or XML if ``path`` ends in ``.xml``).
+
+    Parameters
+    ----------
+    calib : StereoCalibration
+    path : path
+        Destination (``-`` for stdout). With ``split=True``, ``path`` is a folder
+        that gets ``intrinsics.yml`` (``M1 D1 M2 D2``) and ``extrinsics.yml``
+        (``R T R1 R2 P1 P2 Q``), like OpenCV's ``stereo_calib`` sample.
+    rectification : bool
+        Also write ``R1 R2 P1 P2 Q`` (computed if absent and the size is known).
+    """
+    from surgcli.io import atomic_output
+
+    c = calib
+    if rectification and c.image_size is not None:
+        c = c.rectified()
+    if split:
+        folder = Path(path)
+        if not folder.is_dir():
+            raise UsageError(f"{folder}: not a folder (split output writes intrinsics.yml and extrinsics.yml)")
+        intr = [("M1", c.K1), ("D1", c.D1.reshape(1, -1)), ("M2", c.K2), ("D2", c.D2.reshape(1, -1))]
+        extr = [("R", c.R), ("T", c.T.reshape(3, 1))]
+        if rectification and c.R1 is not None:
+            extr += [(k, getattr(c, k)) for k in ("R1", "R2", "P1", "P2", "Q") if getattr(c, k) is not None]
+        for name, items in (("intrinsics.yml", intr), ("extrinsics.yml", extr)):
+            text = _filestorage_text(items, c, yaml=True)
+            with atomic_output(folder / name) as tmp:
+                tmp.write_text(text)
+        return
+    items = [("K1", c.K1), ("D1", c.D1.reshape(1, -1)), ("K2", c.K2), ("D2", c.D2.reshape(1, -1)),
+             ("R", c.R), ("T", c.T.reshape(3, 1))]
+    if rectification and c.R1 is not None:
+        items += [(k, getattr(c, k)) for k in ("R1", "R2", "P1", "P2", "Q") if getattr(c, k) is not None]
+    text = _filestorage_text(items, c, yaml=not str(path).lower().endswith(".xml"))
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
+
+
+def _filestorage_text(items: list[tuple[str, Any]], c: StereoCalibration, yaml: bool) -> str:
+    import cv2
+
+    flags = cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | (
+        cv2.FILE_STORAGE_FORMAT_YAML if yaml else cv2.FILE_STORAGE_FORMAT_XML)
+    fs = cv2.FileStorage("", flags)
+    if c.image_size is not None:
+        fs.write("image_width", int(c.image_size[0]))
+        fs.write("image_height", int(c.image_size[1]))
+    for k, v in items:
+        fs.write(k, np.ascontiguousarray(v, dtype=np.float64))
+    if c.rms is not None:
+        fs.write("rms", float(c.rms))
+    fs.write("units", "m")
+    return str(fs.releaseAndGetString())
+
+
+def _ros_text(name: str, K: FloatArray, D: FloatArray, R: FloatArray, P: FloatArray,
+              size: tuple[int, int] | None) -> str:
+    import yaml
+
+    def block(a: FloatArray) -> dict[str, Any]:
+        a2 = np.atleast_2d(a)
+        return {"rows": int(a2.shape[0]), "cols": int(a2.shape[1]), "data": [float(v) for v in a2.ravel()]}
+
+    doc: dict[str, Any] = {}
+    if size is not None:
+        doc["image_width"], doc["image_height"] = int(size[0]), int(size[1])
+    doc.update({"camera_name": name, "camera_matrix": block(K),
+                "distortion_model": "rational_polynomial" if D.size > 5 else "plumb_bob",
+                "distortion_coefficients": block(D.reshape(1, -1)),
+                "rectification_matrix": block(R), "projection_matrix": block(P)})
+    return str(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+
+
+def write_ros(calib: StereoCalibration, left: str | os.PathLike[str], right: str | os.PathLike[str]) -> None:
+    """Write a ROS ``camera_info`` YAML pair (``left``, ``right``), with rectification."""
+    from surgcli.io import atomic_output
+
+    c = calib.rectified()
+    assert c.R1 is not None and c.R2 is not None and c.P1 is not None and c.P2 is not None
+    for path, name, K, D, R, P in ((left, "left", c.K1, c.D1, c.R1, c.P1), (right, "right", c.K2, c.D2, c.R2, c.P2)):
+        text = _ros_text(name, K, D, R, P, c.image_size)
+        with atomic_output(path) as tmp:
+            tmp.write_text(text)
+
+
+def write_kalibr(calib: StereoCalibration, path: str | os.PathLike[str]) -> None:
+    """Write a Kalibr camchain YAML (``pinhole`` / ``radtan``).
+
+    Raises
+    ------
+    UsageError
+        If the calibration has skew or distortion beyond ``k1 k2 p1 p2``, which
+        ``radtan`` cannot hold.
+    """
+    import yaml
+
+    from surgcli.io import atomic_output
+
+    cams = {}
+    for i, (K, D) in enumerate(((calib.K1, calib.D1), (calib.K2, calib.D2))):
+        if abs(K[0, 1]) > 0:
+            raise UsageError(f"camera {i}: skew {K[0, 1]} cannot be written to a Kalibr pinhole model")
+        d = np.zeros(4) if D.size == 0 else D
+        if d.size > 4 and np.any(d[4:] != 0):
+            raise UsageError(f"camera {i}: distortion {d.tolist()} has terms beyond k1 k2 p1 p2, which Kalibr "
+                             "radtan cannot hold")
+        cam: dict[str, Any] = {"camera_model": "pinhole",
+                               "intrinsics": [float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])],
+                               "distortion_model": "radtan",
+                               "distortion_coeffs": [float(v) for v in d[:4]]}
+        if calib.image_size is not None:
+            cam["resolution"] = [int(calib.image_size[0]), int(calib.image_size[1])]
+        if i == 1:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = calib.R, calib.T
+            cam["T_cn_cnm1"] = [[float(v) for v in row] for row in T]
+        cams[f"cam{i}"] = cam
+    text = str(yaml.safe_dump(cams, sort_keys=False, default_flow_style=None))
+    with atomic_output(path) as tmp:
+        tmp.write_text("# Kalibr camchain written by surgcli; lengths in metres\n" + text)
+
+
+# --- chessboard calibration ------------------------------------------------------
+
+@dataclass
+class PairError:
+    """Per-pair outcome of a chessboard stereo calibration.
+
+    ``error_left``/``error_right`` are per-view RMS reprojection errors (pixels)
+    from the calibration that used the pair (or, for a rejected pair, from the
+    one that rejected it); ``None`` where corners were not found.
+    """
+
+    left: str
+    right: str
+    found: bool
+    error_left: float | None = None
+    error_right: float | None = None
+    used: bool = False
+    reason: str = ""
+
+
+@dataclass
+class StereoCalibrationReport:
+    pairs: list[PairError]
+    rms: float
+    threshold_px: float
+    rms_left: float
+    rms_right: float
+
+
+def find_board_corners(gray: np.ndarray, board: tuple[int, int]) -> np.ndarray | None:
+    """Chessboard inner corners with sub-pixel refinement.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (h, w), uint8
+    board : (cols, rows)
+        Inner corners per row and per column (9×6 for OpenCV's sample board).
+
+    Returns
+    -------
+    ndarray, shape (cols*rows, 2), float32 pixels, or ``None`` if not found.
+    """
+    import cv2
+
+    found, corners = cv2.findChessboardCorners(
+        gray, board, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not found:
+        return None
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    corners = cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1), crit)
+    return np.asarray(corners, dtype=np.float32).reshape(-1, 2)
+
+
+def board_points(board: tuple[int, int], square: float) -> np.ndarray:
+    """Board corner coordinates in the board frame, shape (cols*rows, 3), metres (z = 0)."""
+    cols, rows = board
+    obj = np.zeros((cols * rows, 3), dtype=np.float32)
+    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
+    return obj
+
+
+def _expand(pattern: str) -> list[str]:
+    files = sorted(glob.glob(pattern))
+    if not files and Path(pattern).is_file():
+        files = [pattern]
+    return files
+
+
+def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple[int, int], square: float,
+                     max_pair_error: float | None = None, min_pairs: int = 3,
+                     ) -> tuple[StereoCalibration, StereoCalibrationReport]:
+    """Calibrate a stereo pair from chessboard image pairs.
+
+    Corners are found and refined to sub-pixel; each camera is calibrated on its
+    own, then the pair with those intrinsics as the initial guess. Pairs whose
+    per-view RMS error (worse camera) exceeds ``max_pair_error`` — by default
+    three times the median, and at least 0.5 px — are rejected once and the
+    calibration is repeated without them.
+
+    Parameters
+    ----------
+    left, right : str or list of str
+        Glob patterns or file lists; paired in sorted order.
+    board : (cols, rows)
+        Inner corners.
+    square : float
+        Square side, metres.
+
+    Returns
+    -------
+    calibration : StereoCalibration
+        Metres; ``rms`` in pixels.
+    report : StereoCalibrationReport
+        Per-pair errors and whether each pair was used.
+    """
+    import cv2
+
+    lf = _expand(left) if isinstance(left, str) else [str(p) for p in left]
+    rf = _expand(right) if isinstance(right, str) else [str(p) for p in right]
+    if not lf:
+        raise UsageError(f"--left: no images match {left!r}")
+    if not rf:
+        raise UsageError(f"--right: no images match {right!r}")
+    if len(lf) != len(rf):
+        raise UsageError(f"--left matches {len(lf)} images but --right matches {len(rf)}; expected pairs")
+    if square <= 0:
+        raise UsageError(f"--square: expected a positive side length in metres, got {square}")
+    obj = board_points(board, square)
+    pairs: list[PairError] = []
+    corners: list[tuple[np.ndarray, np.ndarray]] = []
+    idx: list[int] = []
+    size: tuple[int, int] | None = None
+    for a, b in zip(lf, rf, strict=True):
+        imgs = []
+        for p in (a, b):
+            im = cv2.imread(p, cv2.IMREAD_GRAYSCALE)
+            if im is None:
+                raise DataError(f"{p}: not a readable image")
+            s = (im.shape[1], im.shape[0])
+            if size is None:
+                size = s
+            elif s != size:
+                raise DataError(f"{p}: image is {s[0]}×{s[1]} but {lf[0]} is {size[0]}×{size[1]}")
+            imgs.append(im)
+        ca, cb = find_board_corners(imgs[0], board), find_board_corners(imgs[1], board)
+        pe = PairError(a, b, found=ca is not None and cb is not None)
+        if not pe.found:
+            pe.reason = "board not found in " + (" and ".join(
+                n for n, c in (("left", ca), ("right", cb)) if c is None))
+            log.info(f"calibrate-stereo: {Path(a).name} / {Path(b).name}: {pe.reason}; skipped")
+        else:
+            assert ca is not None and cb is not None
+            corners.append((ca, cb))
+            idx.append(len(pairs))
+        pairs.append(pe)
+    if len(corners) < min_pairs:
+        raise DataError(f"board {board[0]}x{board[1]} found in {len(corners)} of {len(lf)} pairs; "
+                        f"expected at least {min_pairs}")
+    assert size is not None
+
+    def run(sel: list[int]) -> tuple[Any, ...]:
+        ol = [obj] * len(sel)
+        il = [corners[i][0].reshape(-1, 1, 2) for i in sel]
+        ir = [corners[i][1].reshape(-1, 1, 2) for i in sel]
+        r1, K1, D1, _, _ = cv2.calibrateCamera(ol, il, size, None, None)
+        r2, K2, D2, _, _ = cv2.calibrateCamera(ol, ir, size, None, None)
+        crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 200, 1e-9)
+        res = cv2.stereoCalibrateExtended(ol, il, ir, K1, D1, K2, D2, size, None, None,
+                                          flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=crit)
+        rms, K1, D1, K2, D2, R, T = res[:7]
+        per_view = np.asarray(res[-1], dtype=np.float64).reshape(len(sel), 2)
+        return rms, K1, D1, K2, D2, R, T, per_view, r1, r2
+
+    sel = list(range(len(corners)))
+    out = run(sel)
+    per_view = out[7]
+    worst = per_view.max(axis=1)
+    thr = float(max_pair_error) if max_pair_error is not None else max(3.0 * float(np.median(worst)), 0.5)
+    bad = [i for i in sel if worst[i] > thr]
+    for i in sel:
+        pairs[idx[i]].error_left, pairs[idx[i]].error_right = float(per_view[i, 0]), float(per_view[i, 1])
+    if bad and len(sel) - len(bad) >= min_pairs:
+        for i in bad:
+            pe = pairs[idx[i]]
+            pe.reason = f"rejected: {worst[i]:.3f} px > {thr:.3f} px"
+            log.info(f"calibrate-stereo: {Path(pe.left).name} / {Path(pe.right).name}: {pe.reason}")
+        sel = [i for i in sel if i not in bad]
+        out = run(sel)
+        for k, i in enumerate(sel):
+            pairs[idx[i]].error_left, pairs[idx[i]].error_right = float(out[7][k, 0]), float(out[7][k, 1])
+    elif bad:
+        log.warning(f"calibrate-stereo: {len(bad)} pairs exceed {thr:.3f} px but only {len(sel)} pairs were "
+                    f"found; kept them all (at least {min_pairs} needed)")
+    for i in sel:
+        pairs[idx[i]].used = True
+    rms, K1, D1, K2, D2, R, T = out[:7]
+    calib = StereoCalibration(K1=K1, D1=D1, K2=K2, D2=D2, R=R, T=T, image_size=size, rms=float(rms),
+                              source="calibrate-stereo")
+    report = StereoCalibrationReport(pairs=pairs, rms=float(rms), threshold_px=thr,
+                                     rms_left=float(out[8]), rms_right=float(out[9]))
+    return calib.rectified(), report
+
+
+# --- PnP: camera from robot base --------------------------------------------------
+
+@dataclass
+class PnPResult:
+    """Camera-from-base transform and its reprojection errors.
+
+    Attributes
+    ----------
+    camera_from_base : ndarray, shape (4, 4)
+        Homogeneous transform, metres: ``x_camera = T @ x_base``.
+    errors_px : ndarray, shape (n,)
+        Per-point reprojection error, pixels.
+    rms_px : float
+    """
+
+    camera_from_base: FloatArray
+    errors_px: FloatArray
+    rms_px: float
+
+
+def camera_from_base(points_base: FloatArray, pixels: FloatArray, camera: CameraModel) -> PnPResult:
+    """Solve the perspective-n-point problem: EPnP, then iterative (Levenberg–Marquardt) refinement.
+
+    Parameters
+    ----------
+    points_base : ndarray, shape (n, 3), metres
+        Tool-tip positions in the robot base frame (n ≥ 6 recommended, ≥ 4 required).
+    pixels : ndarray, shape (n, 2), pixels
+        Their projections in the (distorted) image.
+    camera : CameraModel
+
+    Returns
+    -------
+    PnPResult
+    """
+    import cv2
+
+    P = np.asarray(points_base, dtype=np.float64)
+    u = np.asarray(pixels, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise DataError(f"points: expected shape (n, 3), got {P.shape}")
+    if u.shape != (P.shape[0], 2):
+        raise DataError(f"pixels: expected shape ({P.shape[0]}, 2), got {u.shape}")
+    if len(P) < 4:
+        raise DataError(f"PnP needs at least 4 points (6 or more recommended), got {len(P)}")
+    centred = P - P.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    if sv[1] < 1e-9 * max(sv[0], 1e-12):
+        raise DataError("PnP points are collinear; expected points spread over a plane or a volume")
+    ok, rvec, tvec = cv2.solvePnP(P, u, camera.K, camera.D, flags=cv2.SOLVEPNP_EPNP)
+    if not ok:
+        raise DataError("PnP (EPnP) found no solution for these points")
+    ok, rvec, tvec = cv2.solvePnP(P, u, camera.K, camera.D, rvec=rvec, tvec=tvec, useExtrinsicGuess=True,
+                                  flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok:
+        raise DataError("PnP iterative refinement failed for these points")
+    proj, _ = cv2.projectPoints(P, rvec, tvec, camera.K, camera.D)
+    err = np.linalg.norm(proj.reshape(-1, 2) - u, axis=1)
+    T = np.eye(4)
+    T[:3, :3] = cv2.Rodrigues(rvec)[0]
+    T[:3, 3] = tvec.ravel()
+    return PnPResult(camera_from_base=T, errors_px=err, rms_px=float(np.sqrt(np.mean(err**2))))
+
+
+_PNP_COLUMNS = ("x", "y", "z", "u", "v")
+
+
+def read_pnp_points(path: str | os.PathLike[str]) -> tuple[FloatArray, FloatArray]:
+    """Read a PnP points CSV: header ``x,y,z,u,v`` (metres in the robot base frame; pixels).
+
+    Returns
+    -------
+    points_base : ndarray, shape (n, 3), metres
+    pixels : ndarray, shape (n, 2)
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"{p}: no such file")
+    with open(p, newline="", errors="replace") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip().lower() for h in next(reader)]
+        except StopIteration:
+            raise DataError(f"{p}: empty file (expected a header x,y,z,u,v)") from None
+        missing = [c for c in _PNP_COLUMNS if c not in header]
+        if missing:
+            raise DataError(f"{p}:1: header lacks {', '.join(missing)} (expected x,y,z,u,v; found "
+                            f"{','.join(header)})")
+        cols = [header.index(c) for c in _PNP_COLUMNS]
+        rows = []
+        for line_no, row in enumerate(reader, start=2):
+            if not row or all(not f.strip() for f in row):
+                continue
+            if len(row) != len(header):
+                raise DataError(f"{p}:{line_no}: expected {len(header)} fields, found {len(row)}")
+            vals = []
+            for c in cols:
+                try:
+                    v = float(row[c])
+                except ValueError:
+                    raise DataError(f"{p}:{line_no}: column {header[c]}: expected a number, found {row[c]!r}") from None
+                if not np.isfinite(v):
+                    raise DataError(f"{p}:{line_no}: column {header[c]}: expected a finite number, found {row[c]}")
+                vals.append(v)
+            rows.append(vals)
+    if not rows:
+        raise DataError(f"{p}: no points (expected rows x,y,z,u,v after the header)")
+    a = np.asarray(rows, dtype=np.float64)
+    return a[:, :3], a[:, 3:]
