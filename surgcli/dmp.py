@@ -699,11 +699,31 @@ def _uniform(t: FloatArray, pos: FloatArray, quat: FloatArray,
     return pos, quat, jaw, True
 
 
+def _fit_group(group: tuple[FloatArray, FloatArray, FloatArray], n_basis: int
+               ) -> tuple[BatchFit, FloatArray, FloatArray, FloatArray]:
+    """Fit and reproduce one batch of equal-length segments (a plain function for workers).
+
+    ``group`` is ``(pos (S, N, 3), quat (S, N, 4), jaw (S, N))``; returns the fit
+    and the position (m), orientation (rad) and gripper (rad) errors, each (S, N).
+    """
+    pos, quat, jaw = group
+    n = pos.shape[1]
+    fit = fit_batch(pos, quat, jaw, n_basis)
+    rep = rollout_batch(fit.w_lin, fit.w_rot, fit.start_lin, fit.goal_lin, fit.start_q, fit.goal_q, n - 1)
+    qc = continuous_quats(quat / np.linalg.norm(quat, axis=-1, keepdims=True))
+    perr = np.linalg.norm(rep.lin[..., :3] - pos, axis=-1)
+    oerr = np.linalg.norm(rotvec_from_quat(quat_mul(rep.quat, quat_conj(qc))), axis=-1)
+    gerr = np.abs(rep.lin[..., 3] - jaw)
+    return fit, perr, oerr, gerr
+
+
 def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = None,
                 labels: Sequence[str] | None = None, n_basis: int = N_BASIS,
                 objects: pd.DataFrame | None = None,
                 targets: Mapping[str, str] | Sequence[str] | None = None,
-                source: str = "<demonstrations>") -> Library:
+                source: str = "<demonstrations>", jobs: int = 1, scheduler: str | None = None,
+                keep_going: bool = False, on_progress: Any = None,
+                failures: list[Any] | None = None) -> Library:
     """Learn one action descriptor per segment (and arm).
 
     Parameters
@@ -724,6 +744,11 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
     targets : mapping or sequence of ``"LABEL=OBJECT"``, optional
         Segments with LABEL (``*`` = any) are expressed in the frame of OBJECT,
         posed at the segment's first sample.
+    jobs, scheduler, keep_going, on_progress, failures : optional
+        Fit the batches of equal-length segments in ``jobs`` processes or on a
+        Dask scheduler (:func:`surgcli.parallel.map_items`); the library is the
+        same as with ``jobs=1`` (each batch is fitted whole, wherever it runs).
+        With ``keep_going`` a failed batch is skipped and appended to ``failures``.
 
     Returns
     -------
@@ -759,16 +784,27 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
     for i, (pos, _, _) in enumerate(prepared):
         by_len.setdefault(len(pos), []).append(i)
     actions: list[ActionDescriptor | None] = [None] * len(segs)
-    for n, idx in by_len.items():
-        pos = np.stack([prepared[i][0] for i in idx])
-        quat = np.stack([prepared[i][1] for i in idx])
-        jaw = np.stack([prepared[i][2] if prepared[i][2] is not None else np.zeros(n) for i in idx])
-        fit = fit_batch(pos, quat, jaw, n_basis)
-        rep = rollout_batch(fit.w_lin, fit.w_rot, fit.start_lin, fit.goal_lin, fit.start_q, fit.goal_q, n - 1)
-        qc = continuous_quats(quat / np.linalg.norm(quat, axis=-1, keepdims=True))
-        perr = np.linalg.norm(rep.lin[..., :3] - pos, axis=-1)
-        oerr = np.linalg.norm(rotvec_from_quat(quat_mul(rep.quat, quat_conj(qc))), axis=-1)
-        gerr = np.abs(rep.lin[..., 3] - jaw)
+    import functools
+
+    from surgcli.parallel import map_items
+
+    groups = list(by_len.items())
+    inputs = [(np.stack([prepared[i][0] for i in idx]), np.stack([prepared[i][1] for i in idx]),
+               np.stack([prepared[i][2] if prepared[i][2] is not None else np.zeros(n) for i in idx]))
+              for n, idx in groups]
+    names = {id(x): f"segments of {n} samples ({segs[idx[0]].name} …)"
+             for (n, idx), x in zip(groups, inputs, strict=True)}
+    results = map_items(functools.partial(_fit_group, n_basis=n_basis), inputs, jobs=jobs, scheduler=scheduler,
+                        keep_going=keep_going, describe=lambda x: names[id(x)], on_progress=on_progress)
+    if failures is not None:
+        failures.extend(results.failures)
+    bad = {f.index for f in results.failures}
+    fitted = iter(results)
+    for k, (n, idx) in enumerate(groups):
+        if k in bad:
+            continue
+        fit, perr, oerr, gerr = next(fitted)
+        pos, jaw = inputs[k][0], inputs[k][2]
         for j, i in enumerate(idx):
             sg = segs[i]
             has_jaw = prepared[i][2] is not None
@@ -799,9 +835,16 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
 def learn_dmp(demos: str | os.PathLike[str], segments: str | os.PathLike[str],
               output: str | os.PathLike[str], arm: str | None = None, labels: Sequence[str] | None = None,
               n_basis: int = N_BASIS, objects: str | os.PathLike[str] | None = None,
-              targets: Sequence[str] | None = None) -> Library:
-    """``surg learn-dmp``: read tables, :func:`fit_actions`, write the library (JSON or Parquet by suffix)."""
+              targets: Sequence[str] | None = None, jobs: int = 1, scheduler: str | None = None,
+              keep_going: bool = False, on_progress: Any = None) -> Library:
+    """``surg learn-dmp``: read tables, :func:`fit_actions`, write the library (JSON or Parquet by suffix).
+
+    ``jobs``/``scheduler``/``keep_going`` as for :func:`fit_actions`; with
+    ``keep_going`` the library of what succeeded is written, then a
+    :class:`DataError` names the batches that failed.
+    """
     from surgcli.library import check_library_path, write_library
+    from surgcli.parallel import Failure, check_failures
     from surgcli.schema import read_table
 
     check_library_path(output)
@@ -810,8 +853,12 @@ def learn_dmp(demos: str | os.PathLike[str], segments: str | os.PathLike[str],
     d = read_table(demos, kind="demonstrations")
     s = read_table(segments, kind="segments")
     o = read_table(objects, kind="objects").df if objects is not None else None
+    failures: list[Failure] = []
     lib = fit_actions(d.df, s.df, arm=arm, labels=labels, n_basis=n_basis, objects=o, targets=targets,
-                      source=str(demos))
+                      source=str(demos), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                      on_progress=on_progress, failures=failures)
+    if not lib.actions:
+        check_failures(failures, None, "batches of segments", written=False)
     lib.meta = {"demonstrations": str(demos), "segments": str(segments),
                 **({"objects": str(objects)} if objects is not None else {})}
     write_library(lib, output)
@@ -820,6 +867,7 @@ def learn_dmp(demos: str | os.PathLike[str], segments: str | os.PathLike[str],
     log.info(f"learned {len(lib.actions)} action(s); reproduction: position p95 median "
              f"{np.median(p95) * 1e3:.3g} mm (worst {p95.max() * 1e3:.3g} mm), orientation max median "
              f"{np.degrees(np.median(omax)):.3g} deg")
+    check_failures(failures, None, "batches of segments")
     return lib
 
 

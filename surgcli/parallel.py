@@ -63,16 +63,18 @@ class Results(list, Generic[R]):  # type: ignore[type-arg]
         check_failures(self.failures, self.total, what)
 
 
-def check_failures(failures: list[Failure], total: int, what: str = "items", written: bool = True) -> None:
+def check_failures(failures: list[Failure], total: int | None, what: str = "items", written: bool = True) -> None:
     """Raise one :class:`DataError` line naming every failed item (after ``--keep-going``).
 
-    ``written=False`` says that nothing was written (every item failed).
+    ``total=None`` leaves out "of N"; ``written=False`` says that nothing was
+    written (every item failed).
     """
     if not failures:
         return
     names = ", ".join(f.item for f in failures[:10]) + (" …" if len(failures) > 10 else "")
     rest = "the rest were written" if written else "nothing was written"
-    raise DataError(f"{len(failures)} of {total} {what} failed and were skipped (--keep-going): {names}; {rest}")
+    count = f"{len(failures)} of {total}" if total is not None else f"{len(failures)}"
+    raise DataError(f"{count} {what} failed and were skipped (--keep-going): {names}; {rest}")
 
 
 def resolve_jobs(jobs: int | None) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from surgcli.commands._common import handle_errors
+from surgcli.commands._scale import jobs_option, keep_going_option, progress, scheduler_option
 
 
 @handle_errors
@@ -18,10 +19,15 @@ def learn_dmp_cli(
     objects: str | None = typer.Option(None, "--objects", help="Objects table: express segments in object frames."),
     target: list[str] | None = typer.Option(None, "--target",
                                             help="LABEL=OBJECT (repeatable; LABEL '*' = every label)."),
+    jobs: int = jobs_option("batches of equal-length segments"),
+    keep_going: bool = keep_going_option("batches"),
+    scheduler: str | None = scheduler_option(),
 ) -> None:
     """Learn one action (position, orientation and gripper DMP) per segment, named {demo}/{index}[/{arm}]."""
     from surgcli.dmp import learn_dmp
 
     label_list = [x.strip() for x in labels.split(",") if x.strip()] if labels else None
-    learn_dmp(demos, segments, output, arm=arm, labels=label_list, n_basis=n_basis, objects=objects,
-              targets=target or None)
+    with progress("learn-dmp") as on_progress:
+        learn_dmp(demos, segments, output, arm=arm, labels=label_list, n_basis=n_basis, objects=objects,
+                  targets=target or None, jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                  on_progress=on_progress)
