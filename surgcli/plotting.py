@@ -179,14 +179,14 @@ def plot_trajectories(demos: pd.DataFrame, segments: pd.DataFrame | None = None,
 
         handles = [Line2D([], [], color=colors[n], lw=3) for n in names]
         fig.legend(handles, names, loc="lower center", ncol=min(len(names), 10), fontsize="small", frameon=False)
-    fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.14, wspace=0.25, hspace=0.3)
+    fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.14, wspace=0.32, hspace=0.3)
     return fig
 
 
 def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = None, arm: str | None = None,
                  actions: Sequence[str] | None = None, t_range: tuple[float, float] | None = None,
-                 size: tuple[float, float] = DEFAULT_SIZE, dpi: int = DEFAULT_DPI,
-                 source: object = "<rollout>", demo_source: object = "<demos>") -> Figure:
+                 segments: pd.DataFrame | None = None, size: tuple[float, float] = DEFAULT_SIZE,
+                 dpi: int = DEFAULT_DPI, source: object = "<rollout>", demo_source: object = "<demos>") -> Figure:
     """DMP rollouts over their demonstration.
 
     Parameters
@@ -203,7 +203,12 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
     actions : sequence of str, optional
         Actions of the rollout to draw (default: all).
     t_range : (t0, t1), s, optional
-        Part of the demonstration to draw (default: all of it).
+        Part of the demonstration to draw. Default: the demonstrated segment
+        of the first action — the first segment (``segments``) or run of
+        ``gesture`` whose label is the rollout's ``gesture`` (the action's
+        label) or the action's name — else all of the demonstration.
+    segments : DataFrame, optional
+        The segments table the actions were learned from.
     """
     acts = list(dict.fromkeys(rollout["demo"].astype(str)))
     if actions:
@@ -223,6 +228,15 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
         d = d[(d["t"] >= t_range[0]) & (d["t"] <= t_range[1])]
         if len(d) == 0:
             raise UsageError(f"--t-range: no sample of demo {d_name} between {t_range[0]} and {t_range[1]} s")
+    else:
+        first = rollout[rollout["demo"].astype(str) == acts[0]]
+        label = str(first["gesture"].iloc[0]) if "gesture" in first.columns and len(first) else acts[0]
+        span = _demonstrated_span(d, d_name, label, segments)
+        if span is not None:
+            log.info(f"drawing the {label!r} part of demo {d_name} (frames {span[0]} to {span[1]}); "
+                     f"--t-range draws another")
+            fr = d["frame"].to_numpy()
+            d = d[(fr >= span[0]) & (fr < span[1])]
     jaw = f"{a}_jaw"
     has_jaw = jaw in d.columns and jaw in rollout.columns
     fig = _figure(size, dpi)
@@ -260,8 +274,29 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
         ax.set_ylabel("jaw (rad)" if k == 3 else f"{'xyz'[k]} (mm)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t from start (s)")
-    fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.08, wspace=0.25, hspace=0.35)
+    fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.08, wspace=0.32, hspace=0.35)
     return fig
+
+
+def _demonstrated_span(d: pd.DataFrame, demo: str, label: str,
+                       segments: pd.DataFrame | None) -> tuple[int, int] | None:
+    """Frames ``[start, stop)`` of the first segment (or gesture run) of ``label`` in one demo."""
+    if segments is not None:
+        seg = segments[(segments["demo"].astype(str) == demo) & (segments["label"].astype(str) == label)]
+        if len(seg):
+            row = seg.sort_values("start").iloc[0]
+            return int(row["start"]), int(row["stop"])
+        return None
+    if "gesture" in d.columns:
+        labels = d["gesture"].astype(str).to_numpy()
+        hit = np.flatnonzero(labels == label)
+        if hit.size:
+            i0 = i1 = int(hit[0])
+            while i1 + 1 < len(labels) and labels[i1 + 1] == label:
+                i1 += 1
+            fr = d["frame"].to_numpy()
+            return int(fr[i0]), int(fr[i1]) + 1
+    return None
 
 
 def _patch(geom: Any, **kw: Any) -> list[Any]:
@@ -336,7 +371,7 @@ def plot(kind: str, inputs: Sequence[str], output: str | os.PathLike[str], demo:
     Parameters
     ----------
     kind : str
-        ``trajectories`` (DEMOS [SEGMENTS]), ``rollout`` (ROLLOUT DEMOS) or
+        ``trajectories`` (DEMOS [SEGMENTS]), ``rollout`` (ROLLOUT DEMOS [SEGMENTS]) or
         ``score-cut`` (CUT; ``cut_options`` go to :func:`surgcli.scoring.score_cut`).
     inputs : sequence of str
     output : path-like
@@ -347,9 +382,10 @@ def plot(kind: str, inputs: Sequence[str], output: str | os.PathLike[str], demo:
     if Path(output).suffix.lower() not in FORMATS:
         raise UsageError(f"-o {output}: expected a figure file name ending in {', '.join(FORMATS)}")
     require_matplotlib()
-    want = {"trajectories": (1, 2), "rollout": (2, 2), "score-cut": (1, 1)}[kind]
+    want = {"trajectories": (1, 2), "rollout": (2, 3), "score-cut": (1, 1)}[kind]
     if not want[0] <= len(inputs) <= want[1]:
-        usage = {"trajectories": "DEMOS.parquet [SEGMENTS.parquet]", "rollout": "ROLLOUT.parquet DEMOS.parquet",
+        usage = {"trajectories": "DEMOS.parquet [SEGMENTS.parquet]",
+                 "rollout": "ROLLOUT.parquet DEMOS.parquet [SEGMENTS.parquet]",
                  "score-cut": "CUT"}[kind]
         raise UsageError(f"surg plot {kind}: expected {usage}, got {len(inputs)} input(s)")
     if kind == "score-cut":
@@ -367,6 +403,7 @@ def plot(kind: str, inputs: Sequence[str], output: str | os.PathLike[str], demo:
         else:
             roll = read_table(inputs[0], kind="demonstrations").df
             demos = read_table(inputs[1], kind="demonstrations").df
-            fig = plot_rollout(roll, demos, demo=demo, arm=arm, actions=actions, t_range=t_range,
+            segs = read_table(inputs[2], kind="segments").df if len(inputs) > 2 else None
+            fig = plot_rollout(roll, demos, demo=demo, arm=arm, actions=actions, t_range=t_range, segments=segs,
                                size=size or DEFAULT_SIZE, dpi=dpi, source=inputs[0], demo_source=inputs[1])
     save_figure(fig, output)

@@ -9,14 +9,15 @@ from surgcli.commands._common import fail, handle_errors, parse_floats
 
 @handle_errors
 def plot_cli(
-    kind: str = typer.Argument(..., help="trajectories (DEMOS [SEGMENTS]), rollout (ROLLOUT DEMOS) or "
+    kind: str = typer.Argument(..., help="trajectories (DEMOS [SEGMENTS]), rollout (ROLLOUT DEMOS [SEGMENTS]) or "
                                "score-cut (CUT)."),
     inputs: list[str] = typer.Argument(..., help="Input files for the kind.", show_default=False),
     output: str = typer.Option(..., "-o", "--output", help="Output figure: .png, .svg or .pdf."),
     demo: str | None = typer.Option(None, "--demo", help="Demo to draw (default: the first)."),
     arm: str | None = typer.Option(None, "--arm", help="Arm to draw (default: the first)."),
     action: list[str] | None = typer.Option(None, "--action", help="rollout: action(s) to draw (default: all)."),
-    t_range: str | None = typer.Option(None, "--t-range", help="rollout: part of the demonstration, T0,T1 (s)."),
+    t_range: str | None = typer.Option(None, "--t-range", help="rollout: part of the demonstration, T0,T1 (s) "
+                                       "(default: the action's demonstrated segment)."),
     size: str | None = typer.Option(None, "--size", help="Figure size W,H in inches (default 10,6; score-cut 7,7)."),
     dpi: int = typer.Option(100, "--dpi", help="Pixels per inch."),
     center: str | None = typer.Option(None, "--center", help="score-cut: pattern centre X,Y, metres."),
