@@ -792,8 +792,8 @@ def camera_from_base(points_base: FloatArray, pixels: FloatArray, camera: Camera
     """
     import cv2
 
-    P = np.asarray(points_base, dtype=np.float64)
-    u = np.asarray(pixels, dtype=np.float64)
+    P = np.ascontiguousarray(points_base, dtype=np.float64)
+    u = np.ascontiguousarray(pixels, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3:
         raise DataError(f"points: expected shape (n, 3), got {P.shape}")
     if u.shape != (P.shape[0], 2):

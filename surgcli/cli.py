@@ -33,6 +33,9 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("segment", "segment", "segment_cli"),
     ("score-cut", "score_cut", "score_cut_cli"),
     ("plot", "plot", "plot_cli"),
+    ("calibrate-stereo", "calibrate", "calibrate_stereo_cli"),
+    ("calibrate-pnp", "calibrate", "calibrate_pnp_cli"),
+    ("triangulate", "triangulate", "triangulate_cli"),
 ]
 #: Subcommands of ``surg eval``.
 EVAL_COMMANDS: list[tuple[str, str, str]] = [

@@ -42,6 +42,10 @@ def ingest_cli(
     state_names: str | None = typer.Option(None, "--state-names",
                                            help="RLDS: names for the state columns, e.g. pitch,yaw,translation,clamp."),
     action_names: str | None = typer.Option(None, "--action-names", help="RLDS: names for the action columns."),
+    calib: list[Path] | None = typer.Option(None, "--calib", help="Stereo: calibration file(s) recorded in the "
+                                            "frames table (OpenCV YAML/XML, Kalibr, or ROS left + right)."),
+    kinematics: Path | None = typer.Option(None, "--kinematics", help="Stereo: demonstrations table (or JIGSAWS "
+                                           ".txt) whose frame counts the stereo frames are checked against."),
     jobs: int = jobs_option("recordings"),
     keep_going: bool = keep_going_option("recordings"),
     scheduler: str | None = scheduler_option(),
@@ -54,7 +58,8 @@ def ingest_cli(
     extra = {k: v for k, v in {"arm": arm, "topic": topic, "column_map": column_map, "demo": demo,
                                "clock": clock, "rate": rate, "split": split, "images": images,
                                "state_names": state_names.split(",") if state_names else None,
-                               "action_names": action_names.split(",") if action_names else None}.items()
+                               "action_names": action_names.split(",") if action_names else None,
+                               "calib": list(calib) if calib else None, "kinematics": kinematics}.items()
              if v is not None}
     opts = ReadOptions(lenient=lenient, extra=extra)
     with progress("ingest") as on_progress:  # streamed item by item: memory holds the items in flight

@@ -22,6 +22,8 @@ REGISTRY: dict[str, tuple[str, str]] = {
     "dvrk-bag": ("surgcli.formats.rosbag", "RosbagFormat"),
     "ros2-mcap": ("surgcli.formats.mcap", "McapFormat"),
     "rlds": ("surgcli.formats.rlds", "RldsFormat"),
+    "stereo-video": ("surgcli.formats.stereo", "StereoVideoFormat"),
+    "stereo-images": ("surgcli.formats.stereo", "StereoImagesFormat"),
 }
 
 

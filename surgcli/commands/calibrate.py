@@ -1,0 +1,97 @@
+"""``surg calibrate-stereo`` and ``surg calibrate-pnp``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from surgcli.commands._common import echo_json, handle_errors
+
+
+def _board(text: str) -> tuple[int, int]:
+    from surgcli.errors import UsageError
+
+    parts = text.lower().replace("×", "x").split("x")
+    try:
+        cols, rows = (int(p) for p in parts)
+    except ValueError:
+        raise UsageError(f"--board: expected COLSxROWS inner corners such as 9x6, got {text!r}") from None
+    if cols < 2 or rows < 2:
+        raise UsageError(f"--board: expected at least 2x2 inner corners, got {text!r}")
+    return cols, rows
+
+
+@handle_errors
+def calibrate_stereo_cli(
+    left: str = typer.Option(..., "--left", help="Glob of the left chessboard images, e.g. 'left*.jpg'."),
+    right: str = typer.Option(..., "--right", help="Glob of the right images (paired in sorted order)."),
+    board: str = typer.Option(..., "--board", help="Inner corners COLSxROWS, e.g. 9x6."),
+    square: float = typer.Option(..., "--square", help="Square side, metres (e.g. 0.025)."),
+    output: str = typer.Option("-", "-o", "--output", help="OpenCV YAML (or .xml) to write, - for stdout."),
+    max_pair_error: float | None = typer.Option(None, "--max-pair-error",
+                                                help="Reject pairs whose per-view RMS error exceeds this, px "
+                                                     "(default: 3 × the median, at least 0.5)."),
+    report: Path | None = typer.Option(None, "--report", help="Also write the per-pair errors as JSON here."),
+) -> None:
+    """Calibrate a stereo pair from chessboard images: K1 D1 K2 D2 R T (metres), image size, RMS."""
+    import logging
+
+    from surgcli.calibration import calibrate_stereo, write_opencv
+
+    log = logging.getLogger("surgcli")
+    calib, rep = calibrate_stereo(left, right, _board(board), square, max_pair_error=max_pair_error)
+    for p in rep.pairs:
+        errs = (f"{p.error_left:.3f} / {p.error_right:.3f} px" if p.error_left is not None else "-")
+        log.info(f"pair {Path(p.left).name} / {Path(p.right).name}: {errs}"
+                 f"{'' if p.used else ' (not used: ' + p.reason + ')'}")
+    n_used = sum(p.used for p in rep.pairs)
+    log.info(f"stereo RMS {rep.rms:.4f} px over {n_used} of {len(rep.pairs)} pairs; baseline "
+             f"{calib.baseline * 1000:.2f} mm")
+    write_opencv(calib, output)
+    if report is not None:
+        import json
+
+        from surgcli.io import atomic_output
+
+        doc = {"units": "m", "rms_px": rep.rms, "rms_left_px": rep.rms_left, "rms_right_px": rep.rms_right,
+               "threshold_px": rep.threshold_px, "baseline_m": calib.baseline,
+               "pairs": [{"left": p.left, "right": p.right, "found": p.found, "error_left_px": p.error_left,
+                          "error_right_px": p.error_right, "used": p.used, "reason": p.reason} for p in rep.pairs]}
+        with atomic_output(report) as tmp:
+            tmp.write_text(json.dumps(doc, indent=2) + "\n")
+
+
+@handle_errors
+def calibrate_pnp_cli(
+    points: Path = typer.Argument(..., help="CSV with header x,y,z,u,v: tool-tip positions in the robot base "
+                                  "frame (m) and their pixels.", show_default=False),
+    calib: list[Path] = typer.Option(..., "--calib", help="Camera calibration (stereo file, ROS camera_info, "
+                                     "or OpenCV single-camera YAML)."),
+    camera: str = typer.Option("left", "--camera", help="Which camera of a stereo calibration: left or right."),
+    output: str = typer.Option("-", "-o", "--output", help="JSON file to write, - for stdout."),
+) -> None:
+    """Camera-from-base transform by PnP (EPnP, then iterative refinement); reports the reprojection error."""
+    import json
+    import logging
+
+    from surgcli.calibration import camera_from_base, read_camera, read_pnp_points
+    from surgcli.io import atomic_output
+    from surgcli.kinematics import quat_from_matrix
+
+    pts, px = read_pnp_points(points)
+    cam = read_camera(list(calib), camera=camera)
+    res = camera_from_base(pts, px, cam)
+    T = res.camera_from_base
+    doc = {"units": "m", "camera": camera, "calib": cam.source, "camera_from_base": T.tolist(),
+           "rotation": T[:3, :3].tolist(), "translation": T[:3, 3].tolist(),
+           "quaternion": quat_from_matrix(T[None, :3, :3])[0].tolist(),
+           "rms_reprojection_px": res.rms_px, "max_reprojection_px": float(res.errors_px.max()),
+           "n_points": int(len(pts)), "method": "EPnP + iterative (Levenberg-Marquardt) refinement"}
+    logging.getLogger("surgcli").info(f"calibrate-pnp: {len(pts)} points, reprojection RMS {res.rms_px:.3f} px, "
+                                      f"max {res.errors_px.max():.3f} px")
+    if output == "-":
+        echo_json(doc)
+        return
+    with atomic_output(output) as tmp:
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")

@@ -1,0 +1,155 @@
+"""``surg triangulate``: needle pose, pattern circle or target centroids from a stereo pair."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from surgcli.commands._common import check_binary_stdout, echo_json, handle_errors, print_table, track
+
+
+@handle_errors
+def triangulate_cli(
+    left: str = typer.Argument(..., help="Left image, folder of left images or left video; or a frames table "
+                               "(.parquet, from `surg ingest` of a stereo recording).", show_default=False),
+    right: str | None = typer.Argument(None, help="Right image, folder or video (not with a frames table).",
+                                       show_default=False),
+    calib: list[Path] | None = typer.Option(None, "--calib", help="Calibration: OpenCV YAML/XML, Kalibr camchain, "
+                                            "or --calib left.yaml --calib right.yaml (ROS camera_info). Default "
+                                            "for a frames table: the one in its metadata."),
+    target: str = typer.Option("needle", "--target", help="needle, circle (pattern ring) or targets."),
+    preset: str | None = typer.Option(None, "--preset", help="Colour preset: green-needle, red-markers, dark-line, "
+                                      "tissue (default: green-needle, dark-line, red-markers by target)."),
+    hsv_low: str | None = typer.Option(None, "--hsv-low", help="H,S,V low bound (OpenCV: H 0-179, S,V 0-255); "
+                                       "a low H above the high H wraps around 0 (red)."),
+    hsv_high: str | None = typer.Option(None, "--hsv-high", help="H,S,V high bound."),
+    region_preset: str | None = typer.Option(None, "--region-preset",
+                                             help="targets: only blobs inside the region of this colour preset."),
+    region_low: str | None = typer.Option(None, "--region-low", help="targets: region colour H,S,V low bound."),
+    region_high: str | None = typer.Option(None, "--region-high", help="targets: region colour H,S,V high bound."),
+    json_: bool = typer.Option(False, "--json", help="Single pair: print JSON (the default when -o is a file)."),
+    output: str = typer.Option("-", "-o", "--output", help="Single pair: JSON file. Many frames: objects table "
+                               ".parquet (or - for stdout)."),
+    overlay: Path | None = typer.Option(None, "--overlay", help="Single pair: draw the fit on the left image "
+                                        "into this PNG."),
+    demo: str | None = typer.Option(None, "--demo", help="Many frames: demo id (default: from the folder or "
+                                    "video name)."),
+    rate: float | None = typer.Option(None, "--rate", help="Many frames: frame rate, Hz (default: the video's; "
+                                      "30 for images)."),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="Many frames: threads."),
+) -> None:
+    """Triangulate a needle (6-DoF pose), a pattern circle or targets; metres, left-camera frame."""
+    from surgcli import stereo
+    from surgcli.calibration import read_calibration
+    from surgcli.errors import UsageError
+    from surgcli.vision import PRESETS, resolve_range
+
+    low, high = resolve_range(preset, hsv_low, hsv_high, target)
+    region = None
+    if target == "targets" and (region_preset or region_low or region_high):
+        region = resolve_range(region_preset, region_low, region_high, "region")
+    elif region_preset or region_low or region_high:
+        raise UsageError("--region-* options apply to --target targets only")
+    if region_preset is not None and region_preset not in PRESETS:
+        raise UsageError(f"--region-preset: unknown preset {region_preset!r}; expected one of {', '.join(PRESETS)}")
+    opts = stereo.TriangulateOptions(target=target, low=low, high=high, region=region)
+    lp = Path(left)
+    table = None
+    if right is None:
+        if lp.suffix != ".parquet":
+            raise UsageError("give LEFT and RIGHT images, folders or videos, or one frames table (.parquet)")
+        from surgcli.schema import read_table
+
+        table = read_table(lp, kind="frames")
+        if not calib:
+            saved = (table.meta.get("source") or {}).get("calib")
+            if not saved:
+                raise UsageError(f"{lp}: the frames table names no calibration; give --calib FILE")
+            calib = [Path(p) for p in saved]
+    if not calib:
+        raise UsageError("--calib FILE is required (stereo calibration)")
+    cal = read_calibration(list(calib))
+    rp = Path(right) if right is not None else None
+    single = table is None and rp is not None and lp.is_file() and rp.is_file() \
+        and lp.suffix.lower() in stereo.IMAGE_SUFFIXES
+    if single:
+        assert rp is not None
+        a, b = stereo.read_image(lp), stereo.read_image(rp)
+        rect = stereo.Rectifier(cal)
+        res = stereo.triangulate_pair(a, b, rect, opts, names=(left, str(right)))
+        if overlay is not None:
+            _write_png(overlay, stereo.draw_overlay(a, res, rect))
+        doc = res.to_json()
+        doc["calib"] = cal.source
+        if output != "-":
+            _write_json(output, doc)
+        elif json_:
+            echo_json(doc)
+        else:
+            _print_result(doc)
+        return
+    if overlay is not None:
+        raise UsageError("--overlay draws one pair; give two images")
+    check_binary_stdout(output)
+    if table is not None:
+        frames = stereo.frames_table_pairs(table, base=lp.parent)
+        total = len(table.df)
+        demos_meta = {d: {} for d in table.df["demo"].unique().tolist()}
+    else:
+        assert rp is not None
+        frames = stereo.stereo_frames(lp, rp, demo=demo, rate=rate)
+        total = None
+        demos_meta = {}
+    df, failed = stereo.triangulate_frames(frames, cal, opts, jobs=jobs,
+                                           on_item=lambda it: track(it, total=total, description="triangulate"))
+    from surgcli.schema import new_metadata, write_table
+
+    for d in df["demo"].unique().tolist():
+        demos_meta.setdefault(d, {})
+    meta = new_metadata("objects", source={"command": "triangulate", "target": target,
+                                           "hsv": [list(low), list(high)], "calib": [str(p) for p in calib],
+                                           "inputs": [left] + ([right] if right else [])},
+                        units="m", frame="left camera (x right, y down, z forward)", demos=demos_meta,
+                        failed_frames=int(failed))
+    write_table(df, meta, output)
+
+
+def _write_json(path: str, doc: dict) -> None:
+    import json
+
+    from surgcli.commands._common import _default
+    from surgcli.io import atomic_output
+
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps(doc, indent=2, default=_default) + "\n")
+
+
+def _write_png(path: Path, img: object) -> None:
+    import cv2
+
+    from surgcli.errors import UsageError
+    from surgcli.io import atomic_output
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:  # pragma: no cover
+        raise UsageError(f"{path}: could not encode the overlay")
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(buf.tobytes())
+
+
+def _print_result(doc: dict) -> None:
+    def fmt(v: object) -> str:
+        if isinstance(v, list):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        return str(v)
+
+    if doc.get("target") == "targets":
+        rows = [[k, *(f"{c:.6g}" for c in t["center"])] for k, t in enumerate(doc["targets"])]
+        print_table("targets (m, left camera)", ["target", "x", "y", "z"], rows)
+        return
+    keys = [k for k in ("center", "radius", "normal", "quaternion", "end_points", "n_points", "rms_residual_m",
+                        "units") if k in doc]
+    print_table(f"{doc.get('target')} (left camera frame)", ["field", "value"], [[k, fmt(doc[k])] for k in keys])
