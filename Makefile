@@ -27,6 +27,11 @@ demo: $(VENV)/.installed
 	    $(SAMPLE)/dvrk_csv/PSM1_jaw_measured_js.csv -o $(OUT)/dvrk.parquet
 	$(SURG) ingest $(SAMPLE)/dvrk_csv/custom.csv --column-map $(SAMPLE)/dvrk_csv/custom.map.json -o $(OUT)/custom.parquet
 	$(SURG) info $(OUT)/dvrk.parquet
+	$(SURG) ingest $(SAMPLE)/ros/psm_pair.bag -o $(OUT)/bag.parquet
+	$(SURG) ingest $(SAMPLE)/ros/psm_pair_mcap -o $(OUT)/mcap.parquet
+	$(SURG) info $(OUT)/mcap.parquet
+	$(SURG) ingest $(SAMPLE)/rlds/suture_sim/1.0.0 -o $(OUT)/rlds.parquet
+	$(SURG) info $(OUT)/rlds.parquet
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -n 2 tests

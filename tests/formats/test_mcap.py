@@ -198,3 +198,61 @@ def test_metadata_naming_missing_file(tmp_path):
         p.rename(p.with_name("renamed.mcap"))
     with pytest.raises(DataError, match="lists bag.mcap, which is not in"):
         mcap_fmt.bag_files(folder)
+
+
+def test_sample_data_bag_and_mcap_match_ground_truth(sample_data):
+    import json
+
+    d = sample_data / "ros"
+    truth = json.loads((d / "GROUND_TRUTH.json").read_text())
+    a = ingest([d / "psm_pair.bag"])
+    b = ingest([d / "psm_pair_mcap"])
+    pd.testing.assert_frame_equal(a.df.drop(columns="demo"), b.df.drop(columns="demo"))
+    df = a.df
+    assert len(df) == truth["rows"]
+    t = df["t"].to_numpy()
+    assert a.meta["demos"]["psm_pair"]["repeated_stamps"] == 1
+    w = 2 * np.pi / 3.0
+    keep = ~np.isclose(t, 1.49)                    # the repeated stamp holds the later message (t = 1.50)
+    np.testing.assert_allclose(df["psm1_x"][keep], 0.1 + 0.02 * np.cos(w * t[keep]), atol=1e-12)
+    np.testing.assert_allclose(df.loc[~keep, "psm1_x"], 0.1 + 0.02 * np.cos(w * 1.50), atol=1e-12)
+    np.testing.assert_allclose(df["psm2_y"], -0.02 * np.sin(w * t), atol=1e-12)
+    np.testing.assert_allclose(df["psm2_qz"], np.sin(w * t / 2), atol=1e-12)
+    np.testing.assert_allclose(df["psm1_j3"][1:], 0.3 + 0.05 * t[1:], atol=1e-12)
+    np.testing.assert_allclose(df["psm2_sp_x"] - df["psm2_x"], 0.0005, atol=1e-12)
+    assert a.meta["arms"]["psm1"]["joint_names"] == truth["joint_names"]
+
+
+def _readme_commands(section: str) -> list[str]:
+    from tests.conftest import REPO
+
+    text = (REPO / "README.md").read_text()
+    start = text.index(section)
+    block = text[start:].split("```sh", 1)[1].split("```", 1)[0]
+    cmds, cur = [], ""
+    for line in block.splitlines():
+        line = line.split("  #", 1)[0].rstrip()
+        if not line.strip():
+            continue
+        cur += line.rstrip("\\").strip() + " "
+        if not line.endswith("\\"):
+            cmds.append(cur.strip())
+            cur = ""
+    return cmds
+
+
+def test_readme_tour_commands_run(runner, tmp_path, monkeypatch):
+    import shlex
+
+    from tests.conftest import REPO
+
+    monkeypatch.chdir(REPO)
+    cmds = _readme_commands("### ROS bags, ROS 2 MCAP and RLDS")
+    assert len(cmds) >= 6
+    for cmd in cmds:
+        args = shlex.split(cmd.replace("out/", f"{tmp_path}/"))
+        assert args[0] == "surg"
+        res = runner.invoke(app, args[1:])
+        assert res.exit_code == 0, (cmd, res.output)
+    back = read_table(tmp_path / "rlds_val.parquet").df
+    assert {"pitch", "yaw", "translation", "clamp", "image_image"} <= set(back.columns)

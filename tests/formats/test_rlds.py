@@ -275,3 +275,21 @@ def test_notes_once_per_shard(octo):
     assert len(notes) == 2
     assert "25 of 25 episodes never set is_last" in notes[0]
     assert "image_0" in notes[1] and "skipped" in notes[1]
+
+
+def test_sample_data_ground_truth(sample_data):
+    import json
+
+    d = sample_data / "rlds"
+    truth = json.loads((d / "GROUND_TRUTH.json").read_text())["episodes"]
+    t = ingest([d / "suture_sim" / "1.0.0"])
+    assert sorted(t.df["demo"].unique()) == sorted(truth)
+    for demo, ep in truth.items():
+        rows = t.df[t.df["demo"] == demo]
+        assert len(rows) == ep["steps"]
+        np.testing.assert_array_equal(rows[[f"state_{k}" for k in range(4)]].to_numpy(),
+                                      np.asarray(ep["state"], np.float32))
+        np.testing.assert_array_equal(rows[[f"action_{k}" for k in range(4)]].to_numpy(),
+                                      np.asarray(ep["action"], np.float32))
+        assert (rows["instruction"] == ep["instruction"]).all()
+        assert t.meta["demos"][demo]["episode_metadata"]["episode_id"] == ep["episode_id"]
