@@ -218,7 +218,7 @@ def _quat_groups(columns: Sequence[str]) -> list[tuple[int, int, int, int]]:
     """Positions of ``…qx, …qy, …qz, …qw`` quadruples (same prefix) in ``columns``."""
     pos = {c: i for i, c in enumerate(columns)}
     out = []
-    for c, i in pos.items():
+    for c in pos:
         if c.endswith("qx"):
             p = c[:-2]
             q = [pos.get(p + k) for k in _QUAT]
@@ -366,7 +366,7 @@ def _regular_grid(t: np.ndarray, fps: float) -> np.ndarray:
 
 def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPlan, fps: float,
                   resample: bool, task_of_demo: str, seg_rows: np.ndarray | None,
-                  extra_cols: dict[str, str], source: object) -> Episode:
+                  extra_cols: dict[str, str], source: object, episode_index: int = 0) -> Episode:
     """The arrays of one demo on the dataset clock (a plain function over one demo's rows).
 
     Parameters
@@ -394,8 +394,9 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
     else:
         max_dev, problem = regular_clock(t, fps)
         if problem is not None:
-            raise DataError(f"{source}: demo {demo!r} is not regular within {TOLERANCE_S:g} s: {problem}; "
-                            f"give --fps N to resample it")
+            raise DataError(f"{source}: episode {episode_index} (demo {demo!r}) is not regular within "
+                            f"{TOLERANCE_S:g} s: {problem}; give --fps to resample it "
+                            f"(e.g. --fps {max(1, round(fps))})")
         grid = t
         near = np.arange(len(t), dtype=np.int64)
         needed = list(dict.fromkeys(state + [s["from"] for s in plan.sources if "ref" not in s]))
@@ -489,13 +490,19 @@ class ImageStats:
 
     def add(self, rgb: np.ndarray) -> None:
         """Add one frame, shape (h, w, 3), uint8."""
-        px = rgb.reshape(-1, 3)
-        f = px.astype(np.float64)
-        self.n += len(px)
-        self.sum += f.sum(axis=0)
-        self.sumsq += np.einsum("ij,ij->j", f, f)
-        self.min = np.minimum(self.min, px.min(axis=0))
-        self.max = np.maximum(self.max, px.max(axis=0))
+        import cv2
+
+        npx = rgb.shape[0] * rgb.shape[1]
+        mean, std = cv2.meanStdDev(rgb)
+        mean = mean.reshape(3)
+        std = std.reshape(3)
+        self.n += npx
+        self.sum += mean * npx
+        self.sumsq += (std ** 2 + mean ** 2) * npx
+        for c, ch in enumerate(cv2.split(rgb)):
+            lo, hi, _, _ = cv2.minMaxLoc(ch)
+            self.min[c] = min(self.min[c], lo)
+            self.max[c] = max(self.max[c], hi)
         self.frames += 1
 
     def result(self) -> dict[str, np.ndarray]:
@@ -580,7 +587,7 @@ class VideoWriter:
         self.stream.pix_fmt = "yuv420p"
         opts = {"g": str(keyframe_interval)}
         if codec == "h264":
-            opts.update({"preset": "veryfast", "crf": "23", "bf": "0"})
+            opts.update({"preset": "veryfast", "crf": "23", "bf": "0", "sc_threshold": "0"})
         elif codec == "av1":
             opts.update({"preset": "10", "crf": "30"})
         self.stream.options = opts
@@ -964,7 +971,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                 if seg_df is not None:
                     seg_rows = _segment_rows(seg_df, demo, ddf["frame"].to_numpy(), label_text, segments)
                 ep = build_episode(ddf, demo, state_cols, plan, rate, resample, task_of_demo, seg_rows,
-                                   extra_cols, src_name)
+                                   extra_cols, src_name, e)
                 fdemo = None
                 if frames_tbl is not None:
                     fdemo = frames_tbl[frames_tbl["demo"] == demo].sort_values("t")
@@ -1499,7 +1506,12 @@ def read_lerobot(path: str | os.PathLike[str], check: bool = True) -> LeRobotDat
         episodes = ep_tbl.to_pylist()
         episodes.sort(key=lambda r: r["episode_index"])
         for r in episodes:
-            episodes_stats[int(r["episode_index"])] = {k[6:]: v for k, v in r.items() if k.startswith("stats/")}
+            est: dict[str, dict[str, Any]] = {}
+            for k, v in r.items():
+                if k.startswith("stats/"):
+                    feat, _, stat = k[6:].rpartition("/")
+                    est.setdefault(feat, {})[stat] = v
+            episodes_stats[int(r["episode_index"])] = est
         files = sorted({(int(r["data/chunk_index"]), int(r["data/file_index"])) for r in episodes})
         tables = []
         for c, f in files:
