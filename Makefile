@@ -6,7 +6,7 @@ SURG := $(BIN)/surg
 OUT ?= out
 SAMPLE := sample_data
 
-.PHONY: demo test lint bench sample-data clean venv
+.PHONY: demo test lint bench sample-data clean venv figures
 
 $(BIN)/activate:
 	$(PY) -m venv $(VENV)
@@ -32,6 +32,9 @@ demo: $(VENV)/.installed
 	$(SURG) info $(OUT)/mcap.parquet
 	$(SURG) ingest $(SAMPLE)/rlds/suture_sim/1.0.0 -o $(OUT)/rlds.parquet
 	$(SURG) info $(OUT)/rlds.parquet
+	$(SURG) score-cut $(SAMPLE)/score/cuts/cut_offset3.csv --center 0,0 --overlay $(OUT)/cut_overlay.png
+	$(SURG) eval repeatability $(SAMPLE)/score/trials.csv
+	$(SURG) eval insertion $(SAMPLE)/score/human.csv $(SAMPLE)/score/robot.csv
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -n 2 tests
@@ -43,6 +46,10 @@ lint: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/pip install --quiet -e '.[dev,bench]'
 	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# The README's figures (docs/img/) from sample_data/.
+figures: $(VENV)/.installed
+	$(BIN)/python scripts/score_figures.py docs/img
 
 sample-data: $(VENV)/.installed
 	$(BIN)/python scripts/make_sample_data.py $(SAMPLE)

@@ -168,7 +168,7 @@ def plot_trajectories(demos: pd.DataFrame, segments: pd.DataFrame | None = None,
     ax3.scatter(*xyz[0], color="k", s=12)
     ax3.set_xlabel("x (mm)")
     ax3.set_ylabel("y (mm)")
-    ax3.set_zlabel("z (mm)")
+    ax3.set_zlabel("z (mm)", labelpad=12)
     ax3.set_title(f"{d_name}: {a}")
     for k, ax in enumerate(axes):
         ax.set_ylabel(f"{'xyz'[k]} (mm)")
@@ -219,8 +219,11 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
     if not acts:
         raise DataError(f"{source}: the rollout table has no rows")
     a = _pick_arm(rollout, arm, source)
-    if demo is None and acts[0] in set(demos["demo"].astype(str)):
+    names = set(demos["demo"].astype(str))
+    if demo is None and acts[0] in names:
         demo = acts[0]
+    elif demo is None and acts[0].split("/")[0] in names:  # learn-dmp names actions {demo}/{index}[/{arm}]
+        demo = acts[0].split("/")[0]
     d_name, d = _pick_demo(demos, demo, demo_source)
     if not all(f"{a}_{c}" in d.columns for c in "xyz"):
         raise DataError(f"{demo_source}: demo {d_name} has no arm {a} (the rollout's arm)")
@@ -231,7 +234,7 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
     else:
         first = rollout[rollout["demo"].astype(str) == acts[0]]
         label = str(first["gesture"].iloc[0]) if "gesture" in first.columns and len(first) else acts[0]
-        span = _demonstrated_span(d, d_name, label, segments)
+        span = _demonstrated_span(d, d_name, label, segments, action=acts[0])
         if span is not None:
             log.info(f"drawing the {label!r} part of demo {d_name} (frames {span[0]} to {span[1]}); "
                      f"--t-range draws another")
@@ -267,7 +270,7 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
             axes[3].plot(tr, r[jaw].to_numpy(dtype=float), color=c, lw=1.4, ls="--")
     ax3.set_xlabel("x (mm)")
     ax3.set_ylabel("y (mm)")
-    ax3.set_zlabel("z (mm)")
+    ax3.set_zlabel("z (mm)", labelpad=12)
     ax3.set_title(f"{a}: rollout over demonstration")
     ax3.legend(loc="upper left", fontsize="small")
     for k, ax in enumerate(axes):
@@ -278,9 +281,22 @@ def plot_rollout(rollout: pd.DataFrame, demos: pd.DataFrame, demo: str | None = 
     return fig
 
 
-def _demonstrated_span(d: pd.DataFrame, demo: str, label: str,
-                       segments: pd.DataFrame | None) -> tuple[int, int] | None:
-    """Frames ``[start, stop)`` of the first segment (or gesture run) of ``label`` in one demo."""
+def _demonstrated_span(d: pd.DataFrame, demo: str, label: str, segments: pd.DataFrame | None,
+                       action: str | None = None) -> tuple[int, int] | None:
+    """Frames ``[start, stop)`` of the segment an action was learned from, in one demo.
+
+    With a segments table and an action named ``{demo}/{index}[/{arm}]`` (as
+    ``surg learn-dmp`` names them), the segment of that index; otherwise the
+    first segment, or run of ``gesture``, labelled ``label``.
+    """
+    if segments is not None and action is not None:
+        parts = action.split("/")
+        if len(parts) >= 2 and parts[0] == demo and parts[1].isdigit() and "index" in segments.columns:
+            seg = segments[(segments["demo"].astype(str) == demo) & (segments["index"] == int(parts[1]))]
+            if len(parts) > 2 and "arm" in seg.columns:
+                seg = seg[seg["arm"].astype(str) == parts[2]]
+            if len(seg) == 1:
+                return int(seg["start"].iloc[0]), int(seg["stop"].iloc[0])
     if segments is not None:
         seg = segments[(segments["demo"].astype(str) == demo) & (segments["label"].astype(str) == label)]
         if len(seg):

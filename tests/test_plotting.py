@@ -140,3 +140,5 @@ def test_rollout_draws_the_demonstrated_segment():
     assert _demonstrated_span(d, "d1", "cut", None) is None
     assert _demonstrated_span(d, "d1", "grasp", segments_table()) == (40, 80)
     assert _demonstrated_span(d, "d1", "lift", segments_table().iloc[:2]) is None
+    # learn-dmp's action names {demo}/{index} pick the segment of that index, whatever its label
+    assert _demonstrated_span(d, "d1", "x", segments_table(), action="d1/2") == (80, 120)
