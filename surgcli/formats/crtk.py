@@ -685,9 +685,9 @@ def build_demo(name: str, topics: list[Topic], where: str, options: Any,
         if s is not clk or rate:
             meta["tolerance_s"] = tol
             meta["null_rows"] = int(np.isnan(np.column_stack(list(new.values()))).any(axis=1).sum()) if new else 0
-        for k in ("zero_stamps", "repeated", "backwards"):
-            if getattr(s, k):
-                meta[k] = getattr(s, k)
+        for attr in ("zero_stamps", "repeated", "backwards"):
+            if getattr(s, attr):
+                meta[attr] = getattr(s, attr)
         meta.update(s.info)
         topic_meta[s.topic] = meta
     n_rep = sum(s.repeated for s in streams)

@@ -257,6 +257,7 @@ def _scalar_meta(fmap: Mapping[str, Any], f: Feature) -> Any:
     if f.kind == "text" or kind == "bytes":
         vals = [b.decode("utf-8", errors="replace") if f.kind == "text" else b.hex() for b in v]
         return vals[0] if len(vals) == 1 else vals
+    out: list[Any]
     if f.dtype == "bool":
         out = [bool(x) for x in v]
     elif kind == "int64":
@@ -342,7 +343,7 @@ def episode_demo(fmap: Mapping[str, Any], ds: Dataset, name: str, where: str, op
             cols[fld] = _tensor(fmap, f, n, where)[:, 0].astype(bool)
     image_meta: dict[str, str] = {}
     written: list[tuple[str, list[bytes], str]] = []
-    for key, f in feats.items():
+    for key, f in sorted(feats.items()):
         if not key.startswith("steps/"):
             continue
         if f.kind == "image":
@@ -429,12 +430,18 @@ def iter_episodes(item: Item, options: ReadOptions) -> Iterator[Demo]:
     if image_dir is not None and image_dir.exists() and not image_dir.is_dir():
         raise UsageError(f"--images {images}: expected skip, embed or a folder; {images} is a file")
     shard = item.paths[0]
+    empty = 0
     for idx, _off, data in tfrecord.iter_records(shard):
         where = f"{shard}: record {idx}"
         fmap = tfrecord.parse_example(data, where)
         demo = episode_demo(fmap, ds, f"{split}/{first + idx}", where, options, rate, image_dir)
+        if len(demo.df) == 0:
+            empty += 1
+            continue
         demo.info.update({"split": split, "shard": shard.name, "record": idx})
         yield demo
+    if empty:
+        log.info(f"{shard.name}: skipped {empty} episode(s) with no steps")
 
 
 class RldsFormat(Format):

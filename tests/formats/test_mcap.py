@@ -256,3 +256,50 @@ def test_readme_tour_commands_run(runner, tmp_path, monkeypatch):
         assert res.exit_code == 0, (cmd, res.output)
     back = read_table(tmp_path / "rlds_val.parquet").df
     assert {"pitch", "yaw", "translation", "clamp", "image_image"} <= set(back.columns)
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_compressed_chunks(tmp_path, compression):
+    """Chunked files with zstd / lz4 / no compression, written by the mcap library, read the same."""
+    from mcap.writer import CompressionType, Writer
+
+    rec = psm_recording(n=25)
+    folder = write_bag(tmp_path / "ref", rec["topics"], ros1=False)
+    msgs = list(mcap_fmt.iter_raw(mcap_fmt.bag_files(folder), None))
+    out = tmp_path / f"{compression}.mcap"
+    with open(out, "wb") as f:
+        w = Writer(f, chunk_size=4096, compression=getattr(CompressionType, compression.upper()))
+        w.start(profile="ros2", library="test")
+        ids: dict[str, int] = {}
+        for topic, ty, log, data in msgs:
+            if topic not in ids:
+                sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
+                ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+            w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
+        w.finish()
+    pd.testing.assert_frame_equal(ingest([folder]).df.drop(columns="demo"), ingest([out]).df.drop(columns="demo"))
+    only_js = list(mcap_fmt.iter_raw([out], {"/PSM1/measured_js"}))
+    assert len(only_js) == 25 and {m[0] for m in only_js} == {"/PSM1/measured_js"}
+
+
+def test_chunks_without_wanted_topics_are_skipped_by_index(tmp_path):
+    """Chunks holding none of the wanted topics are counted from their message index, not read."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    p = tmp_path / "ab.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f, chunk_size=1000)
+        w.start(profile="ros2", library="test")
+        s = w.register_schema(name="std_msgs/msg/String", encoding="ros2msg", data=b"")
+        a = w.register_channel(topic="/a", message_encoding="cdr", schema_id=s)
+        b = w.register_channel(topic="/b", message_encoding="cdr", schema_id=s)
+        for i in range(300):
+            w.add_message(channel_id=a, log_time=i, data=b"x" * 50, publish_time=i)
+        for i in range(300):
+            w.add_message(channel_id=b, log_time=1000 + i, data=b"y" * 50, publish_time=i)
+        w.finish()
+    with open(p, "rb") as f:
+        fast = mcap_fmt._chunked(f, p, make_reader(f).get_summary(), {"/b"})
+    assert fast is not None                        # the summary count agreed: no fallback
+    assert [m[2] for m in fast] == list(range(1000, 1300)) and {m[0] for m in fast} == {"/b"}

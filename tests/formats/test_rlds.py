@@ -293,3 +293,17 @@ def test_sample_data_ground_truth(sample_data):
                                       np.asarray(ep["action"], np.float32))
         assert (rows["instruction"] == ep["instruction"]).all()
         assert t.meta["demos"][demo]["episode_metadata"]["episode_id"] == ep["episode_id"]
+
+
+def test_empty_episode_skipped_with_note(tmp_path, caplog):
+    import logging
+
+    eps = _episodes()
+    empty = {"steps": {k: (v[:0] if not isinstance(v, dict) else {kk: vv[:0] for kk, vv in v.items()})
+                       for k, v in eps[0]["steps"].items()}, "episode_metadata": {"episode_id": 9, "file_path": "e"}}
+    root = tmp_path / "e" / "1.0.0"
+    rlds.write_dataset(root, "e", {"train": [eps[0], empty, eps[1]]}, image_shape=(24, 32, 3))
+    with caplog.at_level(logging.INFO, logger="surgcli"):
+        t = ingest([root])
+    assert t.df.groupby("demo").size().to_dict() == {"train/0": 1, "train/2": 40}
+    assert any("skipped 1 episode(s) with no steps" in r.getMessage() for r in caplog.records)
