@@ -579,13 +579,14 @@ class VideoWriter:
             raise UsageError("--frames needs PyAV: pip install 'surgcli[video]'") from None
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self.container = av.open(str(path), "w")
+        self.container: Any = av.open(str(path), "w")
         rate = Fraction(fps).limit_denominator(10000)
-        self.stream = self.container.add_stream(VIDEO_CODECS[codec], rate=rate)
-        self.stream.width = width
-        self.stream.height = height
-        self.stream.pix_fmt = "yuv420p"
-        opts = {"g": str(keyframe_interval)}
+        stream: Any = self.container.add_stream(VIDEO_CODECS[codec], rate=rate)
+        stream.width = width
+        stream.height = height
+        stream.pix_fmt = "yuv420p"
+        self.stream = stream
+        opts: dict[str, Any] = {"g": str(keyframe_interval)}
         if codec == "h264":
             opts.update({"preset": "veryfast", "crf": "23", "bf": "0", "sc_threshold": "0"})
         elif codec == "av1":
@@ -618,7 +619,7 @@ def video_packet_times(path: Path) -> np.ndarray:
     import av
 
     with av.open(str(path)) as c:
-        v = c.streams.video[0]
+        v: Any = c.streams.video[0]
         tb = float(v.time_base)
         pts = [p.pts for p in c.demux(v) if p.pts is not None and p.size]
     return np.sort(np.asarray(pts, dtype=float) * tb)
@@ -1098,7 +1099,7 @@ class _Writer:
         self._videos: dict[str, VideoWriter | None] = {v.key: None for v in video_plans}
         self._vroll = {v.key: _RollingFiles(video_mb, chunks_size) for v in video_plans}
         self._vshape: dict[str, tuple[int, int]] = {}
-        self._vreport: dict[str, dict[str, int | float]] = {
+        self._vreport: dict[str, dict[str, Any]] = {
             v.key: {"dropped": 0, "repeated": 0, "max_offset_s": 0.0, "beyond_half_period": 0,
                     "source_column": v.column} for v in video_plans}
         self._seen_labels: dict[str, None] = {}
@@ -1380,6 +1381,7 @@ class LeRobotData:
         n = int(self.episodes[e]["length"])
         out = []
         with av.open(str(self.video_path(e, key))) as c:
+            fr: Any
             for fr in c.decode(video=0):
                 ts = float(fr.pts * fr.time_base)
                 if ts < t0 - TOLERANCE_S:
@@ -1514,8 +1516,8 @@ def read_lerobot(path: str | os.PathLike[str], check: bool = True) -> LeRobotDat
             episodes_stats[int(r["episode_index"])] = est
         files = sorted({(int(r["data/chunk_index"]), int(r["data/file_index"])) for r in episodes})
         tables = []
-        for c, f in files:
-            p = root / info["data_path"].format(chunk_index=c, file_index=f)
+        for ci, fi in files:
+            p = root / info["data_path"].format(chunk_index=ci, file_index=fi)
             if not p.is_file():
                 raise DataError(f"{p}: missing (named by meta/episodes)")
             tables.append(pq.read_table(p))
@@ -1602,18 +1604,19 @@ def check_lerobot(ds: LeRobotData) -> None:
     lengths = np.array([int(r["length"]) for r in eps], dtype=np.int64)
     want_ep = np.repeat(np.arange(n_ep), lengths)
     if not np.array_equal(epi, want_ep):
-        r = int(np.flatnonzero(epi != want_ep)[0])
-        raise DataError(f"{where}: row {r}: episode_index {epi[r]}, expected {want_ep[r]} from the episode lengths")
+        bad = int(np.flatnonzero(epi != want_ep)[0])
+        raise DataError(f"{where}: row {bad}: episode_index {epi[bad]}, expected {want_ep[bad]} "
+                        f"from the episode lengths")
     starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
     want_fi = np.arange(total) - starts
     if not np.array_equal(fi, want_fi):
-        r = int(np.flatnonzero(fi != want_fi)[0])
-        raise DataError(f"{where}: row {r} (episode {epi[r]}): frame_index {fi[r]}, expected {want_fi[r]}")
+        bad = int(np.flatnonzero(fi != want_fi)[0])
+        raise DataError(f"{where}: row {bad} (episode {epi[bad]}): frame_index {fi[bad]}, expected {want_fi[bad]}")
     dev = np.abs(ts - fi / fps)
     if total and dev.max() > TOLERANCE_S:
-        r = int(np.argmax(dev))
-        raise DataError(f"{where}: row {r} (episode {epi[r]}): timestamp {ts[r]:.6f} s is not frame_index/fps "
-                        f"= {fi[r] / fps:.6f} s within {TOLERANCE_S:g} s")
+        bad = int(np.argmax(dev))
+        raise DataError(f"{where}: row {bad} (episode {epi[bad]}): timestamp {ts[bad]:.6f} s is not frame_index/fps "
+                        f"= {fi[bad] / fps:.6f} s within {TOLERANCE_S:g} s")
     ti = ds.column("task_index")
     if total and (ti.min() < 0 or ti.max() >= len(ds.tasks)):
         raise DataError(f"{where}: task_index outside 0..{len(ds.tasks) - 1}")
