@@ -511,13 +511,13 @@ def resample(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, tolerance
             if ok.all():
                 out[interp] = slerp(t_src, v, t_dst[interp])
             else:
-                # interpolate only where both ends are finite
+                # interpolate only where both ends are finite: their bracket is then the same
+                # pair in the stream without its NaN rows
                 rows = np.flatnonzero(interp)
                 good = ok[ic[rows]] & ok[ic[rows] + 1]
-                q = make_continuous(v)
                 if good.any():
                     r = rows[good]
-                    out[r] = _slerp_pairs(q[ic[r]], q[ic[r] + 1], (t_dst[r] - t_src[ic[r]]) / span[r])
+                    out[r] = slerp(t_src[ok], v[ok], t_dst[r])
         else:
             h = ((t_dst[interp] - t_src[ic[interp]]) / span[interp])[:, None]
             out[interp] = v[ic[interp]] * (1.0 - h) + v[ic[interp] + 1] * h
@@ -529,15 +529,6 @@ def resample(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, tolerance
         near = np.where(np.abs(t_src[k] - t_dst[r]) < np.abs(t_src[j] - t_dst[r]), k, j)
         close = np.abs(t_src[near] - t_dst[r]) <= tolerance / 2
         out[r[close]] = v[near[close]]
-    return out
-
-
-def _slerp_pairs(q0: np.ndarray, q1: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Slerp between paired quaternions, shape (m, 4) each, at fractions ``h`` (m,)."""
-    t = np.stack([np.zeros_like(h), np.ones_like(h)])
-    out = np.empty_like(q0)
-    for r in range(len(h)):
-        out[r] = slerp(t[:, r], np.stack([q0[r], q1[r]]), np.array([h[r]]))[0]
     return out
 
 

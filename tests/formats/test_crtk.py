@@ -209,3 +209,13 @@ def test_select_topics_skips_unsupported_types():
                                              ("/camera/image", "sensor_msgs/msg/Image", 3)])
     assert crtk_topics == ["/PSM1/measured_cp"]
     assert len(notes) == 1 and "/PSM1/measured_cv" in notes[0]
+
+
+def test_resample_slerp_with_nan_rows():
+    a = 0.8
+    q = np.array([[0, 0, 0, 1.0], [0, 0, np.sin(a / 2), np.cos(a / 2)], [np.nan] * 4, [0, 0, 0, 1.0]])
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    out = crtk.resample(t, q, np.array([0.5, 1.5, 2.5, 3.0]), tolerance=1.5, rotation=True)
+    np.testing.assert_allclose(out[0], [0, 0, np.sin(a / 4), np.cos(a / 4)], atol=1e-12)
+    assert np.isnan(out[1]).all() and np.isnan(out[2]).all()       # a NaN end: no interpolation
+    np.testing.assert_array_equal(out[3], [0, 0, 0, 1.0])
