@@ -1,0 +1,120 @@
+"""`surg export --format lerobot-v…` through the CLI, checked via the library reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from surgcli.cli import app
+from surgcli.lerobot import read_lerobot
+from surgcli.schema import new_metadata, write_table
+
+
+def _one_error(r, message: str) -> None:
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("surg: error:")]
+    assert len(errors) == 1 and message in errors[0], r.stderr
+    assert "Traceback" not in r.output + r.stderr
+
+
+def _demos(path: Path, jitter: bool = False, n: int = 30) -> Path:
+    t = np.arange(n) / 30.0
+    if jitter:
+        t[10:] += 0.01
+    q = np.column_stack([np.zeros(n), np.zeros(n), np.sin(0.2 * t), np.cos(0.2 * t)])
+    df = pd.DataFrame({"demo": "d0", "frame": np.arange(n), "t": t, "psm1_x": 0.01 * t, "psm1_y": 0.0 * t,
+                       "psm1_z": 0.1 + 0 * t, "psm1_qx": q[:, 0], "psm1_qy": q[:, 1], "psm1_qz": q[:, 2],
+                       "psm1_qw": q[:, 3], "psm1_jaw": 0.2 + 0 * t,
+                       "gesture": np.where(np.arange(n) < 12, "G2", "G3")})
+    write_table(df, new_metadata("demonstrations", source={"format": "synthetic"},
+                                 arms={"psm1": {"frame": "ECM"}}, demos={"d0": {"task": "suture"}}), path)
+    return path
+
+
+@pytest.mark.parametrize("version", ["2.1", "3.0"])
+def test_export_writes_a_dataset_the_reader_accepts(runner, tmp_path: Path, version: str):
+    demos = _demos(tmp_path / "demos.parquet")
+    seg = tmp_path / "seg.parquet"
+    write_table(pd.DataFrame({"demo": ["d0", "d0"], "label": ["G2", "G3"], "start": [0, 12], "stop": [12, 30]}),
+                new_metadata("segments"), seg)
+    out = tmp_path / "ds"
+    r = runner.invoke(app, ["export", str(demos), "--format", f"lerobot-v{version}", "--segments", str(seg),
+                            "--action", "delta", "--robot-type", "bench", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    assert f"LeRobot v{version} dataset, 1 episodes, 30 frames at 30 Hz" in r.stderr
+    ds = read_lerobot(out)
+    assert ds.version == f"v{version}" and ds.info["robot_type"] == "bench"
+    assert ds.info["surgcli"]["action"]["mode"] == "delta"
+    assert ds.subtasks == ["Positioning needle", "Pushing needle through tissue"]
+    np.testing.assert_array_equal(ds.column("subtask_index"), np.repeat([0, 1], [12, 18]))
+
+
+def test_irregular_timestamps_without_fps_exit_1(runner, tmp_path: Path):
+    demos = _demos(tmp_path / "demos.parquet", jitter=True)
+    out = tmp_path / "ds"
+    r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v3.0", "-o", str(out)])
+    assert r.exit_code == 1
+    _one_error(r, "episode 0 (demo 'd0') is not regular within 0.0001 s: worst gap 43.333 ms between rows 9 and 10")
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["demos.parquet"]
+    r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v3.0", "--fps", "30", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    assert "(resampled)" in r.stderr
+    assert read_lerobot(out).info["total_frames"] == int(np.floor((29 / 30 + 0.01) * 30 + 1e-6)) + 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--format", "lerobot-v9"], "--format: expected lerobot-v2.1, lerobot-v3.0"),
+    (["--format", "lerobot-v3.0", "--state", "psm7_x"], "--state: no column matches 'psm7_x'"),
+    (["--format", "lerobot-v3.0", "--action", "setpoint"], "--action setpoint: no setpoint column"),
+    (["--format", "lerobot-v3.0", "--fps", "-5"], "--fps: expected a positive rate"),
+    (["--format", "lerobot-v3.0", "--keyframe-interval", "0"], "--keyframe-interval: expected a positive"),
+])
+def test_bad_usage_exit_2(runner, tmp_path: Path, args, message):
+    demos = _demos(tmp_path / "demos.parquet")
+    out = tmp_path / "ds"
+    r = runner.invoke(app, ["export", str(demos), *args, "-o", str(out)])
+    assert r.exit_code == 2, r.stderr
+    _one_error(r, message)
+    assert not out.exists()
+
+
+def test_missing_source_and_foreign_output_folder_exit_2(runner, tmp_path: Path):
+    r = runner.invoke(app, ["export", str(tmp_path / "nope.parquet"), "--format", "lerobot-v2.1",
+                            "-o", str(tmp_path / "ds")])
+    assert r.exit_code == 2
+    _one_error(r, "no such file")
+    demos = _demos(tmp_path / "demos.parquet")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "keep.txt").write_text("keep")
+    r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v2.1", "-o", str(tmp_path / "docs")])
+    assert r.exit_code == 2
+    _one_error(r, "exists and is not a LeRobot dataset")
+    assert (tmp_path / "docs" / "keep.txt").read_text() == "keep"
+
+
+def test_not_a_demonstrations_table_exit_1(runner, tmp_path: Path):
+    seg = tmp_path / "seg.parquet"
+    write_table(pd.DataFrame({"demo": ["d0"], "label": ["a"], "start": [0], "stop": [3]}), new_metadata("segments"),
+                seg)
+    r = runner.invoke(app, ["export", str(seg), "--format", "lerobot-v3.0", "-o", str(tmp_path / "ds")])
+    assert r.exit_code == 1
+    _one_error(r, "expected a demonstrations table, found segments")
+    assert not (tmp_path / "ds").exists()
+
+
+def test_null_values_exit_1(runner, tmp_path: Path):
+    p = _demos(tmp_path / "demos.parquet")
+    df = pd.read_parquet(p)
+    df.loc[5, "psm1_x"] = np.nan
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(p).metadata
+    import json
+
+    write_table(df, json.loads(meta[b"surgcli"]), p)
+    r = runner.invoke(app, ["export", str(p), "--format", "lerobot-v2.1", "-o", str(tmp_path / "ds")])
+    assert r.exit_code == 1
+    _one_error(r, "demo 'd0' row 5 (frame 5): observation.state column 'psm1_x' is nan")
+    assert not (tmp_path / "ds").exists()
