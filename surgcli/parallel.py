@@ -18,11 +18,13 @@ as a warning and skipped; the caller writes what succeeded and then calls
 :meth:`Results.check` (or :func:`check_failures`), which exits 1 naming the
 failures. Log records that ``fn`` emits on the ``surgcli`` logger in a worker
 are replayed in this process, in input order, so the notes are the same as
-with ``jobs=1``.
+with ``jobs=1``. Each item runs with one BLAS thread (:func:`one_blas_thread`),
+so numerical results do not depend on how many run at once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from collections import deque
@@ -117,6 +119,27 @@ def item_error(exc: BaseException, name: str) -> SurgError:
 
 # --- the worker side ----------------------------------------------------------
 
+_CONTROLLER: Any = None
+
+
+def one_blas_thread() -> Any:
+    """A context in which BLAS (OpenBLAS, MKL …) uses one thread, if threadpoolctl is installed.
+
+    Every item runs inside it, in this process or a worker: a BLAS product
+    can round differently with another number of threads, so this keeps the
+    numbers the same for any ``jobs`` or scheduler (and workers do not
+    oversubscribe the cores).
+    """
+    global _CONTROLLER
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        return contextlib.nullcontext()
+    if _CONTROLLER is None or not _CONTROLLER.select(user_api="blas").lib_controllers:
+        _CONTROLLER = ThreadpoolController()  # libraries loaded since are found again
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
 class _Capture(logging.Handler):
     def __init__(self) -> None:
         super().__init__(logging.DEBUG)
@@ -135,7 +158,8 @@ def run_captured(fn: Callable[[T], R], item: T) -> tuple[R, list[tuple[int, str]
     logger.setLevel(logging.INFO)
     logger.propagate = False
     try:
-        return fn(item), handler.records
+        with one_blas_thread():
+            return fn(item), handler.records
     finally:
         logger.removeHandler(handler)
         logger.setLevel(old_level)
@@ -254,7 +278,8 @@ def map_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, sc
 def _run_serial(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], driver: _Driver) -> Iterator[R]:
     for i, item in enumerate(seq):
         try:
-            result = fn(item)
+            with one_blas_thread():
+                result = fn(item)
         except (KeyboardInterrupt, SystemExit, GeneratorExit):
             raise
         except BaseException as exc:

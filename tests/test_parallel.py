@@ -88,21 +88,35 @@ def test_keep_going_skips_failures_reports_each_and_check_exits_1(jobs, caplog):
     parallel.map_items(fragile, ["a", "b"], keep_going=True).check()  # nothing failed: no error
 
 
-def test_worker_log_records_are_replayed_in_input_order(caplog):
-    caplog.set_level(logging.INFO, logger="surgcli")
+class _Collect(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def collect_notes(fn, items, **kw) -> list[str]:
+    """The messages the ``surgcli`` logger receives in this process while ``map_items`` runs."""
     logger = logging.getLogger("surgcli")
-    logger.propagate = True
-    serial = [r.getMessage() for r in _run_and_capture(caplog, jobs=1)]
-    pooled = [r.getMessage() for r in _run_and_capture(caplog, jobs=2)]
+    handler, level = _Collect(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        assert parallel.map_items(fn, items, **kw) == items
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+    return handler.messages
+
+
+def test_worker_log_records_are_replayed_in_input_order():
+    serial = collect_notes(chatty, ITEMS, jobs=1)
+    pooled = collect_notes(chatty, ITEMS, jobs=2)
     assert pooled == serial
     assert serial[:3] == ["note about item00", "note about item01", "note about item02"]
-    assert "warning about item05" in serial
-
-
-def _run_and_capture(caplog, jobs):
-    caplog.clear()
-    assert parallel.map_items(chatty, ITEMS, jobs=jobs) == ITEMS
-    return [r for r in caplog.records if r.name == "surgcli"]
+    assert len(serial) == 13 and "warning about item05" in serial
 
 
 def test_progress_reaches_the_total():
@@ -143,17 +157,12 @@ def cluster():
         yield c.scheduler_address
 
 
-def test_local_dask_cluster_gives_the_same_results_as_local(cluster, caplog):
-    caplog.set_level(logging.INFO, logger="surgcli")
+def test_local_dask_cluster_gives_the_same_results_as_local(cluster):
     local = parallel.map_items(functools.partial(digest, salt=2), ITEMS, jobs=1)
     remote = parallel.map_items(functools.partial(digest, salt=2), ITEMS, scheduler=cluster)
     assert [(r[0], r[1]) for r in remote] == [(r[0], r[1]) for r in local]
     assert os.getpid() not in {r[2] for r in remote}
-    caplog.clear()
-    logging.getLogger("surgcli").propagate = True
-    assert parallel.map_items(chatty, ITEMS[:4], scheduler=cluster) == ITEMS[:4]
-    assert [r.getMessage() for r in caplog.records if r.name == "surgcli"] == [
-        f"note about {i}" for i in ITEMS[:4]]
+    assert collect_notes(chatty, ITEMS[:4], scheduler=cluster) == [f"note about {i}" for i in ITEMS[:4]]
 
 
 def test_local_dask_cluster_errors_and_keep_going(cluster, monkeypatch):
@@ -163,3 +172,16 @@ def test_local_dask_cluster_errors_and_keep_going(cluster, monkeypatch):
     res = parallel.map_items(fragile, ITEMS, keep_going=True)
     assert list(res) == [i.upper() for i in ITEMS if not i.endswith(("3", "7"))]
     assert [f.item for f in res.failures] == ["item03", "item07"]
+
+
+def blas_threads(item: str) -> int:
+    import numpy  # noqa: F401  (loads the BLAS library)
+    from threadpoolctl import threadpool_info
+
+    return max([lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"] or [1])
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_items_run_with_one_blas_thread_so_numbers_do_not_depend_on_jobs(jobs):
+    pytest.importorskip("threadpoolctl")
+    assert parallel.map_items(blas_threads, ["a", "b", "c"], jobs=jobs) == [1, 1, 1]

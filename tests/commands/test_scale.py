@@ -154,3 +154,83 @@ def test_ingest_on_a_local_dask_cluster_equals_local(runner, jigsaws_root, jigsa
     monkeypatch.setenv("SURG_SCHEDULER", cluster)
     run_ok(runner, ["ingest", jigsaws_root, "-o", f"{tmp_path}/dd/"])
     same_table(jigsaws_jobs1, tmp_path / "dd")
+
+
+# --- RLDS ---------------------------------------------------------------------------
+
+def rlds_dataset(root: Path, lengths=(1, 40, 57, 12, 33, 5), shards: int = 3) -> Path:
+    """A synthetic RLDS dataset: 4-D state with s[t+1] = s[t] + a[t], over several shards."""
+    import numpy as np
+
+    from surgcli.formats import rlds
+
+    rng = np.random.default_rng(3)
+    eps = []
+    for e, n in enumerate(lengths):
+        a = rng.normal(size=(n, 4)).astype(np.float32)
+        s = np.cumsum(np.vstack([rng.normal(size=(1, 4)), a[:-1]]), axis=0).astype(np.float32)
+        eps.append({"steps": {"observation": {"state": s}, "action": a,
+                              "language_instruction": [f"task {e}"] * n,
+                              "is_first": np.arange(n) == 0, "is_last": np.arange(n) == n - 1},
+                    "episode_metadata": {"episode_id": e}})
+    out = root / "synth" / "1.0.0"
+    rlds.write_dataset(out, "synth", {"train": eps}, shards=shards)
+    return out
+
+
+def test_ingest_rlds_jobs_2_equals_jobs_1(runner, tmp_path):
+    src = rlds_dataset(tmp_path)
+    run_ok(runner, ["ingest", src, "-o", tmp_path / "r1.parquet", "-j", "1"])
+    run_ok(runner, ["ingest", src, "-o", tmp_path / "r2.parquet", "-j", "2"])
+    run_ok(runner, ["ingest", src, "-o", f"{tmp_path}/rds/", "-j", "2"])
+    same_table(tmp_path / "r1.parquet", tmp_path / "r2.parquet")
+    same_table(tmp_path / "r1.parquet", tmp_path / "rds")
+    df = schema.read_table(tmp_path / "r2.parquet").df
+    assert list(dict.fromkeys(df["demo"])) == [f"train/{i}" for i in range(6)]
+    assert len(df) == 1 + 40 + 57 + 12 + 33 + 5
+
+
+# --- learn-dmp ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def jigsaws_segments(jigsaws_jobs1, tmp_path_factory):
+    from surgcli.segmentation import segment
+
+    demos = schema.read_table(jigsaws_jobs1)
+    segs = segment(demos.df, "annotations")
+    out = tmp_path_factory.mktemp("segs") / "segs.parquet"
+    schema.write_table(segs, schema.new_metadata("segments"), out)
+    return out
+
+
+def test_learn_dmp_jobs_2_equals_jobs_1_byte_for_byte(runner, jigsaws_jobs1, jigsaws_segments, tmp_path):
+    base = ["learn-dmp", jigsaws_jobs1, jigsaws_segments, "--arm", "psmr"]
+    run_ok(runner, [*base, "-o", tmp_path / "l1.json", "-j", "1"])
+    run_ok(runner, [*base, "-o", tmp_path / "l2.json", "-j", "2"])
+    a = (tmp_path / "l1.json").read_bytes()
+    assert a == (tmp_path / "l2.json").read_bytes()
+    from surgcli.library import read_library
+
+    lib = read_library(tmp_path / "l2.json")
+    assert len(lib.actions) == len(schema.read_table(jigsaws_segments).df)  # one action per segment
+
+
+def test_learn_dmp_reads_a_partitioned_dataset(runner, jigsaws_jobs1, jigsaws_segments, tmp_path):
+    t = schema.read_table(jigsaws_jobs1)
+    schema.write_table(t.df, t.meta, f"{tmp_path}/demos/")
+    base = ["learn-dmp", "--arm", "psml", "--labels", "G1,G2"]
+    run_ok(runner, [base[0], jigsaws_jobs1, jigsaws_segments, *base[1:], "-o", tmp_path / "f.json"])
+    run_ok(runner, [base[0], tmp_path / "demos", jigsaws_segments, *base[1:], "-o", tmp_path / "d.json", "-j", "2"])
+    import json
+
+    a, b = json.loads((tmp_path / "f.json").read_text()), json.loads((tmp_path / "d.json").read_text())
+    a.get("meta", {}).pop("demonstrations", None)
+    b.get("meta", {}).pop("demonstrations", None)
+    assert a == b
+
+
+def test_learn_dmp_on_a_local_dask_cluster_equals_local(runner, jigsaws_jobs1, jigsaws_segments, cluster, tmp_path):
+    base = ["learn-dmp", jigsaws_jobs1, jigsaws_segments, "--arm", "psml"]
+    run_ok(runner, [*base, "-o", tmp_path / "l1.json"])
+    run_ok(runner, [*base, "-o", tmp_path / "ld.json", "--scheduler", cluster])
+    assert (tmp_path / "l1.json").read_bytes() == (tmp_path / "ld.json").read_bytes()
