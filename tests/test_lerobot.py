@@ -569,13 +569,9 @@ def d005(shared_data: Path, tmp_path_factory) -> tuple[Table, Table, Path]:
     t = ingest([kin])
     t.df = t.df.iloc[:150].reset_index(drop=True)
     seg = Table(df=segment(t.df, "annotations"), meta=new_metadata("segments"))
-    n = len(t.df)
-    frames = pd.DataFrame({"demo": "Suturing_D005", "frame": np.arange(n), "t": t.df["t"].to_numpy(),
-                           "left": str(vid / "Suturing_D005_capture1.avi"),
-                           "right": str(vid / "Suturing_D005_capture2.avi"),
-                           "left_index": np.arange(n), "right_index": np.arange(n)})
+    fr = ingest([vid], format="stereo-video")  # the frames table of the video pair (1792 pairs)
     fp = tmp_path_factory.mktemp("d005") / "frames.parquet"
-    write_table(frames, new_metadata("frames"), fp)
+    write_table(fr.df, fr.meta, fp)
     return t, seg, fp
 
 
@@ -615,6 +611,9 @@ def test_jigsaws_trial_with_gestures_and_video_pair(tmp_path: Path, d005, versio
                 diff = np.abs(frames[k].astype(int) - bgr[:, :, ::-1].astype(int)).mean()
                 assert diff < 4.0, (key, k, diff)
         vc.release()
+        rep = ds.info["surgcli"]["video"]["keys"][key]
+        assert rep["dropped"] == 1792 - 150 and rep["repeated"] == 0
+        assert rep["max_offset_s"] < 1e-4  # the AVI runs at 30.00003 Hz
 
 
 @pytest.fixture(scope="module")
