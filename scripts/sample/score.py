@@ -177,7 +177,8 @@ def _tracking(d: Path) -> dict:
     from surgcli.schema import new_metadata, write_table
 
     rng = np.random.default_rng(11)
-    calib = np.array([0.05, -0.02, 0.15, *Rotation.from_euler("xyz", [170, 5, -30], degrees=True).as_quat()])
+    q_cal = np.round(Rotation.from_euler("xyz", [170, 5, -30], degrees=True).as_quat(), 6)  # short to type
+    calib = np.array([0.05, -0.02, 0.15, *q_cal])
     rc = Rotation.from_quat(calib[3:])
     p_rel0 = np.array([0.002, -0.004, 0.009])
     r_rel0 = Rotation.from_rotvec([0.1, -0.2, 0.3])
