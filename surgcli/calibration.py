@@ -43,7 +43,7 @@ FloatArray = np.ndarray
 __all__ = [
     "StereoCalibration", "CameraModel", "PairError", "StereoCalibrationReport", "PnPResult",
     "read_calibration", "read_camera", "write_opencv", "write_ros", "write_kalibr",
-    "find_board_corners", "calibrate_stereo", "camera_from_base", "read_pnp_points",
+    "find_board_corners", "board_points", "calibrate_stereo", "camera_from_base", "read_pnp_points",
 ]
 
 
@@ -224,8 +224,9 @@ def _read_filestorage(path: Path) -> dict[str, Any]:
 
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
+    except (cv2.error, SystemError) as exc:
+        text = str(getattr(exc, "__cause__", None) or exc).strip()
+        msg = _cv_message(text)
         raise DataError(f"{path}: not a readable OpenCV FileStorage file ({msg})") from None
     if not fs.isOpened():
         raise DataError(f"{path}: not a readable OpenCV FileStorage file")
@@ -248,6 +249,19 @@ def _read_filestorage(path: Path) -> dict[str, Any]:
     finally:
         fs.release()
     return out
+
+
+def _cv_message(text: str) -> str:
+    """The useful part of an OpenCV exception text, on one line."""
+    import re
+
+    flat = " ".join(text.split())
+    m = re.search(r"error: \(-?[0-9]+:([^)]*)\) (.*?)(?: in function '(.*)')?$", flat)
+    if not m:
+        return flat[:160] or "parse error"
+    kind, a, b = m.group(1), m.group(2), m.group(3) or ""
+    detail = b if len(b) > len(a) else a  # OpenCV's parser puts the message where the function name goes
+    return f"{kind}: {detail}"
 
 
 def _image_size(keys: dict[str, Any]) -> tuple[int, int] | None:
@@ -646,10 +660,13 @@ def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple
     """Calibrate a stereo pair from chessboard image pairs.
 
     Corners are found and refined to sub-pixel; each camera is calibrated on its
-    own, then the pair with those intrinsics as the initial guess. Pairs whose
-    per-view RMS error (worse camera) exceeds ``max_pair_error`` — by default
-    three times the median, and at least 0.5 px — are rejected once and the
-    calibration is repeated without them.
+    own, then the pair with those intrinsics as the initial guess. Outlier pairs
+    are rejected in two steps: (1) unless ``max_pair_error`` is given, pairs whose
+    left-to-right pose (from the two cameras' board poses) is more than 1° or 5 %
+    of the baseline (and 4 median deviations) from the median pose — a mismatched
+    or moved pair; (2) pairs whose per-view RMS error (worse camera) exceeds
+    ``max_pair_error`` — by default three times the median, and at least
+    0.5 px — after which the calibration is repeated without them.
 
     Parameters
     ----------
@@ -712,12 +729,16 @@ def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple
                         f"expected at least {min_pairs}")
     assert size is not None
 
-    def run(sel: list[int]) -> tuple[Any, ...]:
+    def mono(sel: list[int]) -> tuple[Any, ...]:
         ol = [obj] * len(sel)
         il = [corners[i][0].reshape(-1, 1, 2) for i in sel]
         ir = [corners[i][1].reshape(-1, 1, 2) for i in sel]
-        r1, K1, D1, _, _ = cv2.calibrateCamera(ol, il, size, None, None)
-        r2, K2, D2, _, _ = cv2.calibrateCamera(ol, ir, size, None, None)
+        left_cal = cv2.calibrateCamera(ol, il, size, None, None)
+        right_cal = cv2.calibrateCamera(ol, ir, size, None, None)
+        return ol, il, ir, left_cal, right_cal
+
+    def run(sel: list[int]) -> tuple[Any, ...]:
+        ol, il, ir, (r1, K1, D1, _, _), (r2, K2, D2, _, _) = mono(sel)
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 200, 1e-9)
         res = cv2.stereoCalibrateExtended(ol, il, ir, K1, D1, K2, D2, size, None, None,
                                           flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=crit)
@@ -726,25 +747,49 @@ def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple
         return rms, K1, D1, K2, D2, R, T, per_view, r1, r2
 
     sel = list(range(len(corners)))
+    # 1. pairs whose left-to-right pose disagrees with the others (mismatched or moved pairs)
+    if max_pair_error is None and len(sel) > min_pairs:
+        _, _, _, (_, _, _, rl, tl), (_, _, _, rr, tr) = mono(sel)
+        Rs, Ts = [], []
+        for k in range(len(sel)):
+            Rl, Rr = cv2.Rodrigues(rl[k])[0], cv2.Rodrigues(rr[k])[0]
+            Ri = Rr @ Rl.T
+            Rs.append(Ri)
+            Ts.append(tr[k].ravel() - Ri @ tl[k].ravel())
+        Tm = np.median(np.array(Ts), axis=0)
+        Rm = np.median(np.array(Rs), axis=0)
+        u, _, vt = np.linalg.svd(Rm)
+        Rm = u @ vt
+        ang = np.array([np.degrees(np.arccos(np.clip((np.trace(Rm.T @ Ri) - 1) / 2, -1, 1))) for Ri in Rs])
+        dt = np.linalg.norm(np.array(Ts) - Tm, axis=1) / max(float(np.linalg.norm(Tm)), 1e-12)
+        bad_pose = [sel[k] for k in range(len(sel))
+                    if ang[k] > max(1.0, 4 * float(np.median(ang))) or dt[k] > max(0.05, 4 * float(np.median(dt)))]
+        if bad_pose and len(sel) - len(bad_pose) >= min_pairs:
+            for i in bad_pose:
+                k = sel.index(i)
+                pe = pairs[idx[i]]
+                pe.reason = (f"rejected: its left-to-right pose is off by {ang[k]:.2f}° and {100 * dt[k]:.1f} % of "
+                             "the baseline from the other pairs'")
+            sel = [i for i in sel if i not in bad_pose]
+    # 2. pairs with large reprojection errors
     out = run(sel)
     per_view = out[7]
     worst = per_view.max(axis=1)
     thr = float(max_pair_error) if max_pair_error is not None else max(3.0 * float(np.median(worst)), 0.5)
-    bad = [i for i in sel if worst[i] > thr]
-    for i in sel:
-        pairs[idx[i]].error_left, pairs[idx[i]].error_right = float(per_view[i, 0]), float(per_view[i, 1])
+    bad = [sel[k] for k in range(len(sel)) if worst[k] > thr]
+    for k, i in enumerate(sel):
+        pairs[idx[i]].error_left, pairs[idx[i]].error_right = float(per_view[k, 0]), float(per_view[k, 1])
     if bad and len(sel) - len(bad) >= min_pairs:
         for i in bad:
             pe = pairs[idx[i]]
-            pe.reason = f"rejected: {worst[i]:.3f} px > {thr:.3f} px"
-            log.info(f"calibrate-stereo: {Path(pe.left).name} / {Path(pe.right).name}: {pe.reason}")
+            pe.reason = f"rejected: {max(pe.error_left or 0, pe.error_right or 0):.3f} px > {thr:.3f} px"
         sel = [i for i in sel if i not in bad]
         out = run(sel)
         for k, i in enumerate(sel):
             pairs[idx[i]].error_left, pairs[idx[i]].error_right = float(out[7][k, 0]), float(out[7][k, 1])
     elif bad:
-        log.warning(f"calibrate-stereo: {len(bad)} pairs exceed {thr:.3f} px but only {len(sel)} pairs were "
-                    f"found; kept them all (at least {min_pairs} needed)")
+        log.warning(f"calibrate-stereo: {len(bad)} pairs exceed {thr:.3f} px but only {len(sel)} pairs are "
+                    f"left; kept them all (at least {min_pairs} needed)")
     for i in sel:
         pairs[idx[i]].used = True
     rms, K1, D1, K2, D2, R, T = out[:7]

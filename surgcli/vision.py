@@ -110,8 +110,9 @@ def mask_pixels(mask: np.ndarray) -> np.ndarray:
 
 
 def half_width(mask: np.ndarray) -> float:
-    """Half the stroke width of a thin curve in ``mask``, pixels (95th percentile of the
-    distance transform inside the stroke)."""
+    """Half the stroke width of a thin curve in ``mask``, pixels: the 95th percentile of the
+    distance transform inside the stroke, less half a pixel (a pixel's distance is to the
+    centre of the nearest background pixel)."""
     import cv2
 
     nz = cv2.findNonZero(mask)
@@ -120,9 +121,9 @@ def half_width(mask: np.ndarray) -> float:
     x, y, w, h = cv2.boundingRect(nz)
     roi = np.zeros((h + 2, w + 2), np.uint8)
     roi[1:-1, 1:-1] = mask[y:y + h, x:x + w]
-    dt = cv2.distanceTransform(roi, cv2.DIST_L2, 3)
+    dt = cv2.distanceTransform(roi, cv2.DIST_L2, 5)
     vals = dt[roi > 0]
-    return float(np.percentile(vals, 95)) if vals.size else 0.0
+    return max(float(np.percentile(vals, 95)) - 0.5, 0.5) if vals.size else 0.0
 
 
 def largest_component(mask: np.ndarray, min_area: int = 1) -> np.ndarray:
