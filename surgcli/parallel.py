@@ -136,6 +136,8 @@ def one_blas_thread() -> Any:
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         return contextlib.nullcontext()
     if _CONTROLLER is None or not _CONTROLLER.select(user_api="blas").lib_controllers:
+        import numpy  # noqa: F401  (loads its BLAS, so that the controller finds it)
+
         _CONTROLLER = ThreadpoolController()  # libraries loaded since are found again
     return _CONTROLLER.limit(limits=1, user_api="blas")
 
