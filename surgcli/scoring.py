@@ -330,7 +330,7 @@ def _read_image(path: Path, flags: int) -> NDArray[np.uint8]:
     img = cv2.imdecode(data, flags) if data.size else None
     if img is None:
         raise DataError(f"{path}: not a readable image")
-    return img
+    return np.asarray(img, dtype=np.uint8)
 
 
 def read_mask(path: str | os.PathLike[str]) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
@@ -387,8 +387,8 @@ def mask_from_photo(image_bgr: NDArray[np.uint8], hsv_low: tuple[float, float, f
     if lo[0] <= hi[0]:
         raw = cv2.inRange(hsv, lo, hi)
     else:
-        raw = cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], dtype=np.uint8)) | \
-            cv2.inRange(hsv, np.array([0, lo[1], lo[2]], dtype=np.uint8), hi)
+        raw = np.bitwise_or(cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], dtype=np.uint8)),
+                            cv2.inRange(hsv, np.array([0, lo[1], lo[2]], dtype=np.uint8), hi))
     contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return np.zeros(raw.shape, dtype=bool)
@@ -505,8 +505,8 @@ def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[n
 
     g = result.geometry
     if result.image is not None and result.scale is not None:
-        img = result.image
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+        src = result.image
+        img = np.asarray(cv2.cvtColor(src, cv2.COLOR_GRAY2BGR) if src.ndim == 2 else src.copy(), dtype=np.uint8)
         ppm = 1.0 / (result.scale * 1000.0)
         origin = (0.0, 0.0)
         # pixel (col, row) is centred on (col, row)·scale: no offset.
@@ -525,7 +525,8 @@ def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[n
     def rings(geom: BaseGeometry) -> tuple[list[NDArray[np.int32]], list[NDArray[np.int32]]]:
         from shapely.geometry import MultiPolygon, Polygon
 
-        outer, holes = [], []
+        outer: list[NDArray[np.int32]] = []
+        holes: list[NDArray[np.int32]] = []
         polys = [geom] if isinstance(geom, Polygon) else list(getattr(geom, "geoms", []))
         for poly in polys:
             if not isinstance(poly, Polygon | MultiPolygon) or poly.is_empty:

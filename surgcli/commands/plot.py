@@ -43,6 +43,7 @@ def plot_cli(
     cut = {}
     if kind == "score-cut":
         cut = {"center": (c[0], c[1]) if c else None, "diameter": diameter, "tolerance": tolerance,
-               "scale": scale, "hsv_low": tuple(lo) if lo else None, "hsv_high": tuple(hi) if hi else None}
+               "scale": scale, "hsv_low": (lo[0], lo[1], lo[2]) if lo else None,
+               "hsv_high": (hi[0], hi[1], hi[2]) if hi else None}
     plot(kind, inputs, output, demo=demo, arm=arm, actions=action or None,
          t_range=(tr[0], tr[1]) if tr else None, size=(sz[0], sz[1]) if sz else None, dpi=dpi, **cut)

@@ -35,7 +35,8 @@ def score_cut_cli(
     lo = parse_floats(hsv_low, 3, "--hsv-low")
     hi = parse_floats(hsv_high, 3, "--hsv-high")
     result = score_cut(cut, center=(c[0], c[1]) if c else None, diameter=diameter, tolerance=tolerance,
-                       scale=scale, hsv_low=tuple(lo) if lo else None, hsv_high=tuple(hi) if hi else None)
+                       scale=scale, hsv_low=(lo[0], lo[1], lo[2]) if lo else None,
+                       hsv_high=(hi[0], hi[1], hi[2]) if hi else None)
     if overlay is not None:
         write_image(overlay_image(result), overlay)
     d = result.to_dict()

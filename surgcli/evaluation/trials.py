@@ -355,7 +355,7 @@ def evaluate_repeatability(path: str | os.PathLike[str], states: Sequence[str] |
         for i, s in enumerate(st):
             if not isinstance(s, str) or not s.strip():
                 raise DataError(f"{_where_row(path, df, i)}: column state: expected the motion sequence's name")
-        out = repeatability_executions([s.strip() for s in st], ok, rho_low, rho_high, confidence)
+        out = repeatability_executions([s.strip() for s in st], ok.tolist(), rho_low, rho_high, confidence)
     else:
         fs: list[str | None] = [None] * len(df)
         if "failed_state" in df.columns:
@@ -366,7 +366,7 @@ def evaluate_repeatability(path: str | os.PathLike[str], states: Sequence[str] |
                     raise DataError(f"{_where_row(path, df, i)}: column failed_state: a successful trial names a "
                                     f"failed state ({s!r})")
                 fs[i] = s
-        out = repeatability(ok, fs, states, rho_low, rho_high, confidence)
+        out = repeatability(ok.tolist(), fs, states, rho_low, rho_high, confidence)
     out["source"] = str(path)
     for col, unit in (("quality", "Q"), ("time_s", "s")):
         if col in df.columns:
@@ -479,7 +479,10 @@ def align_in_time(t_a: NDArray[np.floating], t_b: NDArray[np.floating], p_b: NDA
     gap_ok = (t_b[jc] - t_b[jc - 1]) <= max_gap + 1e-12
     used = inside & (gap_ok | exact)
     ta = t_a[used]
-    return used, interp_linear(t_b, p_b, ta), slerp(t_b, q_b, ta)
+    p_src = np.asarray(p_b, dtype=np.float64)
+    q_src = np.asarray(q_b, dtype=np.float64)
+    t_src = np.asarray(t_b, dtype=np.float64)
+    return used, interp_linear(t_src, p_src, ta), slerp(t_src, q_src, ta)
 
 
 def read_pose_stream(path: str | os.PathLike[str], select: str | None = None) -> pd.DataFrame:
@@ -826,22 +829,25 @@ def skills(df: pd.DataFrame, plate: Sequence[float] | None = None, gap: float = 
             idx = np.flatnonzero(sk == name)
             return int(rows[idx[-1]]) if idx.size else None
 
-        i = last("align")
-        if i is not None:
+        ia = last("align")
+        if ia is not None:
+            i = ia
             if "target_u" not in num or not np.isfinite([num["target_u"][i], num["target_v"][i]]).all():
                 raise DataError(f"{_where_row(source, df, i)}: align step without target_u, target_v "
                                 f"(the target centroid, px)")
             rec["align_pd_px"] = float(np.hypot(tip[i, 0] - num["target_u"][i], tip[i, 1] - num["target_v"][i]))
-        i = last("transfer")
-        if i is not None:
+        it = last("transfer")
+        if it is not None:
+            i = it
             if rect is None or not np.isfinite(rect[i]).all():
                 raise DataError(f"{_where_row(source, df, i)}: transfer step without a plate rectangle "
                                 f"(plate_u0 … plate_v1 columns or --plate)")
             rec["transfer_pd_px"] = float(point_to_rectangle(tip[i], rect[i])[0])
         for name in ("grasp", "release"):
-            i = last(name)
-            if i is None:
+            ig = last(name)
+            if ig is None:
                 continue
+            i = ig
             if "gripper" not in num or not math.isfinite(num["gripper"][i]):
                 raise DataError(f"{_where_row(source, df, i)}: {name} step without a gripper opening (column gripper)")
             g = num["gripper"][i]
@@ -853,7 +859,8 @@ def skills(df: pd.DataFrame, plate: Sequence[float] | None = None, gap: float = 
                 on_plate = False
                 if "target_u" in num and rect is not None and np.isfinite(rect[i]).all() \
                         and np.isfinite([num["target_u"][i], num["target_v"][i]]).all():
-                    on_plate = point_to_rectangle([num["target_u"][i], num["target_v"][i]], rect[i])[0] == 0.0
+                    cen = np.array([num["target_u"][i], num["target_v"][i]])
+                    on_plate = bool(point_to_rectangle(cen, rect[i])[0] == 0.0)
                 rec["release_success"] = bool(g >= open_ or on_plate)
         episodes.append(rec)
     ep_df = pd.DataFrame(episodes)
