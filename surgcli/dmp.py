@@ -21,8 +21,14 @@ forcing term
     spaced in time, neighbours crossing at 0.5, and **no** per-axis ``(g - y0)``
     scaling (it blows up along axes a demonstration barely moves on).
 fit
-    Batched least squares against the forcing term computed from the demo
-    (second-order finite differences), one pseudo-inverse per segment length.
+    Batched joint least squares, one pseudo-inverse per segment length: the
+    reproduction residual of the rollout from rest (through the same exact
+    discretisation; for orientation in the linearised exponential coordinates,
+    with the demonstration's nonlinear term as a known input) stacked over the
+    forcing-term residual (forcing term from second-order finite differences,
+    weighted by ``FIT_MU / (alpha beta)``). The first term makes actions that
+    start moving (real gestures are cut mid-motion) reproduce from rest; the
+    second keeps the weights regular.
 rollout
     Position and gripper: exact discretisation of the linear system with the
     forcing term held first-order (linear) between samples. Orientation: RK4 in
@@ -81,6 +87,8 @@ def constants() -> dict[str, Any]:
         "forcing": "x * sum(w psi) / sum(psi), no (g - y0) scaling",
         "orientation": "Ude et al. 2014 unit quaternion, e = 2 log(g * conj(q)) shortest path",
         "integrator": "exact first-order-hold (position, gripper); RK4 on exponential coordinates (orientation)",
+        "fit": "joint least squares: rollout-from-rest residual + forcing residual * mu / (alpha beta)",
+        "fit_mu": FIT_MU,
         "goal_map": "similarity (rotation and uniform scale of start->goal)",
         "similarity_min_ratio": SIMILARITY_MIN_RATIO,
         "units": {"position": "m", "orientation": "quaternion qx qy qz qw", "gripper": "rad", "tau": "s"},
@@ -142,19 +150,54 @@ def basis(s: FloatArray, n_basis: int = N_BASIS, alpha_x: float = ALPHA_X,
     return phase(s, alpha_x)[:, None] * psi / psi.sum(axis=1, keepdims=True)
 
 
-_PINV: dict[tuple[int, int, float, float], FloatArray] = {}
+FIT_MU = 0.01
+"""Weight of the forcing-term residual (divided by alpha beta, so in metres or radians)
+against the reproduction residual in the joint least-squares fit."""
+
+_DESIGN: dict[tuple[int, int, float, float, float, float, float], tuple[FloatArray, FloatArray]] = {}
 
 
-def _pinv(n_samples: int, n_basis: int, alpha_x: float, overlap: float) -> FloatArray:
-    key = (n_samples, n_basis, alpha_x, overlap)
-    p = _PINV.get(key)
-    if p is None:
-        a = basis(np.linspace(0.0, 1.0, n_samples), n_basis, alpha_x, overlap)
-        p = np.linalg.pinv(a)
-        if len(_PINV) > 256:
-            _PINV.clear()
-        _PINV[key] = p
-    return p
+def _responses(n_samples: int, u: FloatArray, gains: Gains) -> tuple[FloatArray, FloatArray]:
+    """Responses from rest of the linear system to inputs ``u (N, m)`` and its free response from ``z0 = 1``.
+
+    Uses the same exact first-order-hold discretisation as :func:`rollout_batch`.
+    Returns ``B (N, m)`` and ``phi (N,)``.
+    """
+    k_steps = n_samples - 1
+    h = 1.0 / k_steps
+    phi, g0, g1 = _foh(h, gains)
+    m = u.shape[1]
+    z = np.zeros(m + 1)
+    v = np.zeros(m + 1)
+    z[m] = 1.0
+    uu = np.concatenate([u, np.zeros((n_samples, 1))], axis=1)
+    du = np.diff(uu, axis=0) / h
+    out = np.empty((n_samples, m + 1))
+    out[0] = z
+    for k in range(k_steps):
+        z, v = (phi[0, 0] * z + phi[0, 1] * v + g0[0] * uu[k] + g1[0] * du[k],
+                phi[1, 0] * z + phi[1, 1] * v + g0[1] * uu[k] + g1[1] * du[k])
+        out[k + 1] = z
+    return out[:, :m], out[:, m]
+
+
+def _design(n_samples: int, n_basis: int, gains: Gains, mu: float) -> tuple[FloatArray, FloatArray]:
+    """Pseudo-inverse ``P (n_basis, 2N)`` of the joint design matrix of one segment length, and ``phi (N,)``.
+
+    The rows are ``[B; (mu / alpha beta) A]``: the response of the rollout from
+    rest to each basis function (reproduction residual, m or rad) over the
+    forcing-term design matrix ``A`` (forcing residual scaled to m or rad).
+    """
+    key = (n_samples, n_basis, gains.alpha, gains.beta, gains.alpha_x, gains.overlap, mu)
+    got = _DESIGN.get(key)
+    if got is None:
+        a = basis(np.linspace(0.0, 1.0, n_samples), n_basis, gains.alpha_x, gains.overlap)
+        b, phi = _responses(n_samples, a, gains)
+        got = (np.linalg.pinv(np.vstack([b, (mu / (gains.alpha * gains.beta)) * a])), phi)
+        if len(_DESIGN) > 256:
+            _DESIGN.clear()
+        _DESIGN[key] = got
+    return got
 
 
 # --- quaternions (batched, scalar last) -------------------------------------------
@@ -314,7 +357,7 @@ class BatchFit:
 
 
 def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | None = None,
-              n_basis: int = N_BASIS, gains: Gains | None = None) -> BatchFit:
+              n_basis: int = N_BASIS, gains: Gains | None = None, mu: float = FIT_MU) -> BatchFit:
     """Fit DMPs to ``S`` segments of ``N`` uniform samples at once.
 
     Parameters
@@ -326,6 +369,8 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
         Zeros when omitted.
     n_basis : int
     gains : Gains, optional
+    mu : float
+        Weight of the forcing-term residual against the reproduction residual.
 
     Returns
     -------
@@ -355,8 +400,19 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
     deta = np.gradient(eta, h, axis=1, edge_order=2)
     f_rot = deta - g.alpha * (g.beta * e - eta)
     f_all = np.concatenate([f_lin, f_rot], axis=-1)  # (S, N, 7)
-    p = _pinv(n, n_basis, g.alpha_x, g.overlap)  # (n_basis, N)
-    w = (p @ f_all.transpose(1, 0, 2).reshape(n, -1)).reshape(n_basis, s_count, 7).transpose(1, 0, 2)
+    p, phi = _design(n, n_basis, g, mu)  # (n_basis, 2N), (N,)
+    # reproduction residual targets: the demo minus the free response from its start at rest.
+    # Orientation: eps = -e obeys eps' = eta + nl with nl = (Jr(e)^-1 - I) eta, hence
+    # eps'' = -alpha beta eps - alpha eps' + f + (alpha nl + nl'): the linear system of z with a
+    # known extra input, evaluated on the demonstration, whose response is subtracted too.
+    nl = _jr_inv_minus_identity(e, eta)
+    extra = g.alpha * nl + np.gradient(nl, h, axis=1, edge_order=2)  # (S, N, 3)
+    resp, _ = _responses(n, extra.transpose(1, 0, 2).reshape(n, -1), g)
+    x = np.concatenate([z, -e], axis=-1)  # (S, N, 7)
+    r_all = x - phi[None, :, None] * x[:, :1, :]
+    r_all[..., 4:] -= resp.reshape(n, s_count, 3).transpose(1, 0, 2)
+    rhs = np.concatenate([r_all, (mu / (g.alpha * g.beta)) * f_all], axis=1)  # (S, 2N, 7)
+    w = (p @ rhs.transpose(1, 0, 2).reshape(2 * n, -1)).reshape(n_basis, s_count, 7).transpose(1, 0, 2)
     return BatchFit(w_lin=np.ascontiguousarray(w[..., :4]), w_rot=np.ascontiguousarray(w[..., 4:]),
                     start_lin=lin[:, 0].copy(), goal_lin=goal.copy(), start_q=q[:, 0].copy(),
                     goal_q=gq.copy())
@@ -444,9 +500,13 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     if k_steps < 1:
         raise ValueError(f"steps: expected at least 1, got {steps}")
     h = 1.0 / k_steps
-    bm = basis(np.arange(2 * k_steps + 1) / (2.0 * k_steps), n_basis, g.alpha_x, g.overlap)
-    f_lin = np.einsum("mn,snd->msd", bm[::2], w_lin)  # (K+1, S, D)
-    f_rot = np.einsum("mn,snd->mds", bm, w_rot)  # (2K+1, 3, S)
+    # orientation substeps keep RK4 accurate on coarse grids (alpha h <= 0.1 per substep)
+    sub = max(1, int(math.ceil(g.alpha * h / 0.1 - 1e-9)))
+    f_lin = np.einsum("mn,snd->msd", basis(np.arange(k_steps + 1) / k_steps, n_basis, g.alpha_x, g.overlap),
+                      w_lin)  # (K+1, S, D)
+    m_rot = k_steps * sub
+    f_rot = np.einsum("mn,snd->mds", basis(np.arange(2 * m_rot + 1) / (2.0 * m_rot), n_basis, g.alpha_x,
+                                           g.overlap), w_rot)  # (2 K sub + 1, 3, S)
 
     # position and gripper: exact first-order-hold discretisation
     phi, g0, g1 = _foh(h, g)
@@ -471,28 +531,39 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     ys = np.empty((k_steps + 1, 6, s_count))
     ys[0] = y
     al, ab = g.alpha, g.alpha * g.beta
-    hh, h6 = 0.5 * h, h / 6.0
+    hr = h / sub
+    hh, h6 = 0.5 * hr, hr / 6.0
     d1, d2, d3, d4 = (np.empty((6, s_count)) for _ in range(4))
     pi2 = math.pi ** 2
-    for k in range(k_steps):
+    for k in range(m_rot):
         _rot_rhs(y, f_rot[2 * k], al, ab, d1)
         fm = f_rot[2 * k + 1]
         _rot_rhs(y + hh * d1, fm, al, ab, d2)
         _rot_rhs(y + hh * d2, fm, al, ab, d3)
-        _rot_rhs(y + h * d3, f_rot[2 * k + 2], al, ab, d4)
+        _rot_rhs(y + hr * d3, f_rot[2 * k + 2], al, ab, d4)
         y = y + h6 * (d1 + d4 + 2.0 * (d2 + d3))
         e = y[:3]
         th2 = (e * e).sum(axis=0)
         if th2.max() > pi2:  # the same rotation in the shortest-path chart
             th = np.sqrt(th2)
             y[:3] = e * np.where(th > math.pi, 1.0 - 2.0 * math.pi / np.maximum(th, 1e-300), 1.0)
-        ys[k + 1] = y
+        if (k + 1) % sub == 0:
+            ys[(k + 1) // sub] = y
     es = ys[:, :3]
     etas = ys[:, 3:]
     e_all = es.transpose(2, 0, 1)  # (S, K+1, 3)
     quat = quat_mul(quat_from_rotvec(-e_all), goal_q[:, None, :])
     return BatchRollout(lin=(zs + goal_lin[None]).transpose(1, 0, 2), dlin=vs.transpose(1, 0, 2),
                         quat=quat, eta=etas.transpose(2, 0, 1))
+
+
+def _jr_inv_minus_identity(e: FloatArray, w: FloatArray) -> FloatArray:
+    """``(J_r(e)^-1 - I) w = 1/2 e x w + c e x (e x w)`` for arrays of shape (..., 3)."""
+    th2 = np.einsum("...i,...i->...", e, e)[..., None] + 1e-60
+    half = 0.5 * np.sqrt(th2)
+    c = (1.0 - half / np.tan(half)) / th2
+    dot = np.einsum("...i,...i->...", e, w)[..., None]
+    return 0.5 * np.cross(e, w) + c * (e * dot - w * th2)
 
 
 _I1 = np.array([1, 2, 0])

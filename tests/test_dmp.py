@@ -57,7 +57,7 @@ def test_phase_reaches_one_percent():
 
 def test_zero_forcing_is_the_critically_damped_spring():
     # with w = 0 both systems are z(s) = z0 (1 + a s / 2) exp(-a s / 2), a = 25
-    steps = 200
+    steps = 400  # alpha / steps < 0.1: one RK4 substep per output step
     s = np.arange(steps + 1) / steps
     z0 = np.array([0.03, -0.01, 0.02, 0.4])
     axis = np.array([0.0, 0.6, 0.8])
@@ -68,14 +68,14 @@ def test_zero_forcing_is_the_critically_damped_spring():
     profile = (1 + 12.5 * s) * np.exp(-12.5 * s)
     np.testing.assert_allclose(r.lin[0], profile[:, None] * z0, atol=1e-12)
     np.testing.assert_allclose(r.dlin[0], (-12.5**2 * s * np.exp(-12.5 * s))[:, None] * z0, atol=1e-10)
-    err200 = np.abs(Rotation.from_quat(r.quat[0]).magnitude() - angle0 * profile).max()
-    assert err200 < 1e-6
+    err1 = np.abs(Rotation.from_quat(r.quat[0]).magnitude() - angle0 * profile).max()
+    assert err1 < 1e-7
     # RK4: halving the step divides the orientation error by about 16
     r2 = dmp.rollout_batch(np.zeros((1, 10, 4)), np.zeros((1, 10, 3)), z0[None], np.zeros((1, 4)),
                            q_start[None], np.array([[0.0, 0, 0, 1]]), 2 * steps)
     s2 = np.arange(2 * steps + 1) / (2 * steps)
-    err400 = np.abs(Rotation.from_quat(r2.quat[0]).magnitude() - angle0 * (1 + 12.5 * s2) * np.exp(-12.5 * s2)).max()
-    assert 10 < err200 / err400 < 20
+    err2 = np.abs(Rotation.from_quat(r2.quat[0]).magnitude() - angle0 * (1 + 12.5 * s2) * np.exp(-12.5 * s2)).max()
+    assert 10 < err1 / err2 < 20
 
 
 def test_quaternion_helpers_match_scipy():

@@ -47,8 +47,9 @@ def test_learn_real_jigsaws_gestures(runner, jig, tmp_path):
     assert np.linalg.norm(roll[["psmr_x", "psmr_y", "psmr_z"]].to_numpy()[-1] - a.goal_position) < 1e-4
     # real 30 Hz gestures: millimetre-level reproduction (docs/dmp.md reports the distribution)
     p95 = np.array([x.fit["position_p95_m"] for x in lib.actions])
-    assert np.median(p95) < 3e-3
-    assert np.median([x.fit["orientation_max_rad"] for x in lib.actions]) < np.radians(5)
+    assert np.median(p95) < 1e-3
+    assert p95.max() < 5e-3
+    assert np.median([x.fit["orientation_max_rad"] for x in lib.actions]) < np.radians(3)
 
 
 def test_learn_all_arms_labels_parquet(runner, jig, tmp_path):
