@@ -272,6 +272,7 @@ class Episode:
     subtasks: np.ndarray | None
     max_deviation_s: float
     notes: list[str] = field(default_factory=list)
+    resampled: bool = False
 
     @property
     def length(self) -> int:
@@ -385,6 +386,8 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
     """
     t = df["t"].to_numpy(dtype=float)
     notes: list[str] = []
+    if resample and regular_clock(t, fps)[1] is None:
+        resample = False  # already on the requested clock: keep the samples as they are
     if resample:
         grid = _regular_grid(t, fps)
         near = nearest_rows(t, grid)
@@ -423,7 +426,8 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
     stamp0 = int(df["stamp_ns"].iloc[0]) if "stamp_ns" in df.columns and df["stamp_ns"].notna().iloc[0] else None
     return Episode(demo=demo, n_src=len(df), t0=float(t[0]), stamp_ns0=stamp0, src_t=grid, nearest=near,
                    state=st, action=act, extra=extra, tasks=tasks,
-                   subtasks=None if seg_rows is None else seg_rows[near], max_deviation_s=max_dev, notes=notes)
+                   subtasks=None if seg_rows is None else seg_rows[near], max_deviation_s=max_dev, notes=notes,
+                   resampled=resample)
 
 
 def _action_matrix(st: np.ndarray, vals: dict[str, np.ndarray], plan: ActionPlan) -> np.ndarray:
@@ -1154,7 +1158,7 @@ class _Writer:
                                "frames": ep.length, "t0": ep.t0, "max_clock_deviation_s": ep.max_deviation_s}
         if ep.stamp_ns0 is not None:
             rec["stamp_ns0"] = ep.stamp_ns0
-        if ep.n_src != ep.length:
+        if ep.resampled:
             rec["resampled_from"] = ep.n_src
         self.episode_records.append(rec)
         self.total_frames += ep.length
@@ -1269,7 +1273,6 @@ class _Writer:
             if provenance.get("subtasks") is not None:
                 _write_jsonl(meta_dir / "subtasks.jsonl",
                              [{"subtask_index": i, "subtask": t} for i, t in enumerate(subtasks)])
-            _write_json(meta_dir / "stats.json", stats)
         else:
             info = {
                 "codebase_version": "v3.0", "robot_type": robot_type, "total_episodes": n_ep,
@@ -1430,6 +1433,15 @@ def _read_index_table(path: Path, column: str) -> list[str]:
     return [texts[i] for i in np.argsort(idx)]
 
 
+def _aggregate_json_stats(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
+    """Dataset statistics from per-episode ones (how LeRobot v2.1 derives them)."""
+    acc: dict[str, dict[str, np.ndarray] | None] = {}
+    for est in per_episode:
+        for k, v in est.items():
+            acc[k] = merge_stats(acc.get(k), {s: np.asarray(a, dtype=np.float64) for s, a in v.items()})
+    return _stats_json({k: v for k, v in acc.items() if v is not None})
+
+
 def read_lerobot(path: str | os.PathLike[str], check: bool = True) -> LeRobotData:
     """Read a LeRobot dataset folder (v2.1 or v3.0) written by surgcli or by LeRobot.
 
@@ -1492,8 +1504,7 @@ def read_lerobot(path: str | os.PathLike[str], check: bool = True) -> LeRobotDat
             t = pq.read_table(p)
             r["_rows_in_file"] = t.num_rows
             tables.append(t)
-        stats_path = meta / "stats.json"
-        stats = json.loads(stats_path.read_text()) if stats_path.is_file() else {}
+        stats = _aggregate_json_stats(list(episodes_stats.values()))
     else:
         tasks = _read_index_table(meta / "tasks.parquet", "task_index")
         if (meta / "subtasks.parquet").is_file():
@@ -1593,6 +1604,12 @@ def check_lerobot(ds: LeRobotData) -> None:
         if pa.types.is_fixed_size_list(col.type):
             if [col.type.list_size] != shape:
                 raise DataError(f"{where}: feature {k!r}: shape {shape} in info.json, {col.type.list_size} in data")
+        elif pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
+            import pyarrow.compute as pc
+
+            lens = pc.list_value_length(col).to_numpy(zero_copy_only=False)
+            if len(shape) != 1 or (len(lens) and (lens != shape[0]).any()):
+                raise DataError(f"{where}: feature {k!r}: shape {shape} in info.json, rows of other lengths in data")
         elif shape != [1]:
             raise DataError(f"{where}: feature {k!r}: shape {shape} in info.json, scalar in data")
     index = ds.column("index")

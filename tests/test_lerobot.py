@@ -109,8 +109,7 @@ def _assert_layout(root: Path, ver: str, n_episodes: int, video_keys=(), subtask
     assert info["features"]["timestamp"]["dtype"] == "float32"
     files = _files(root)
     if ver == "v2.1":
-        want = {"meta/info.json", "meta/episodes.jsonl", "meta/tasks.jsonl", "meta/episodes_stats.jsonl",
-                "meta/stats.json"}
+        want = {"meta/info.json", "meta/episodes.jsonl", "meta/tasks.jsonl", "meta/episodes_stats.jsonl"}
         want |= {f"data/chunk-{e // 1000:03d}/episode_{e:06d}.parquet" for e in range(n_episodes)}
         want |= {f"videos/chunk-{e // 1000:03d}/{k}/episode_{e:06d}.mp4" for e in range(n_episodes) for k in video_keys}
         if subtasks:
@@ -323,6 +322,15 @@ def test_resample_known_answers(tmp_path: Path):
     np.testing.assert_allclose(ds.column("timestamp"), np.arange(n) / 40, atol=1e-6)
     prov = ds.info["surgcli"]
     assert prov["timing"]["resampled"] is True and prov["episodes"][0]["resampled_from"] == 60
+
+
+def test_fps_equal_to_a_regular_rate_keeps_the_samples(tmp_path: Path):
+    tbl = synthetic(lengths=(30, 20), fps=50.0)
+    export_lerobot(tbl, tmp_path / "r", "2.1", fps=50)
+    ds = read_lerobot(tmp_path / "r")
+    names = ds.info["features"]["observation.state"]["names"]
+    np.testing.assert_array_equal(ds.column("observation.state"), tbl.df[names].to_numpy(np.float32))
+    assert all("resampled_from" not in e for e in ds.info["surgcli"]["episodes"])
 
 
 def test_resample_columns_slerp_and_linear():
