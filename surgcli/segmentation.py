@@ -296,13 +296,17 @@ def _select(cands: Sequence[tuple[float, int]], n: int, min_len: int) -> list[in
 
 
 def _rows(demo: str, bounds: Sequence[int], labels: Sequence[str], frame: np.ndarray, t: np.ndarray,
-          method: str, arm: str | None) -> pd.DataFrame:
-    """Segments table rows from row boundaries ``[b0, b1, …, bk]`` (row indices, bk = n)."""
+          method: str, arm: str | None, stops: Sequence[int] | None = None) -> pd.DataFrame:
+    """Segments table rows from row boundaries ``[b0, b1, …, bk]`` (row indices, bk = n),
+    or from row starts ``bounds`` and row ``stops`` (exclusive) when segments leave gaps."""
     import pandas as pd
 
     n = len(frame)
     b = np.asarray(bounds, dtype=np.int64)
-    s, e = b[:-1], b[1:]
+    if stops is None:
+        s, e = b[:-1], b[1:]
+    else:
+        s, e = b, np.asarray(stops, dtype=np.int64)
     dt = float(np.median(np.diff(t))) if n > 1 else 0.0
     start = frame[s]
     stop = frame[e - 1] + 1
@@ -349,7 +353,7 @@ def segment_annotations(df_demo: pd.DataFrame) -> pd.DataFrame:
                          "annotated demonstrations, e.g. JIGSAWS with transcriptions)")
     g = df_demo["gesture"].to_numpy(dtype=object)
     n = len(g)
-    null = np.array([v is None or (isinstance(v, float) and v != v) for v in g], dtype=bool)
+    null = df_demo["gesture"].isna().to_numpy()
     key = np.where(null, "", g.astype(str))
     change = key[1:] != key[:-1]
     if "gesture_index" in df_demo.columns:
@@ -359,17 +363,10 @@ def segment_annotations(df_demo: pd.DataFrame) -> pd.DataFrame:
     cuts = np.concatenate([[0], np.flatnonzero(change) + 1, [n]])
     frame = df_demo["frame"].to_numpy(dtype=np.int64)
     t = df_demo["t"].to_numpy(dtype=float)
-    keep = [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if not null[a]]
-    if not keep:
-        return _rows(demo, [0], [], frame, t, "annotations", None).iloc[0:0]
-    parts = []
-    for a, b in keep:
-        parts.append(_rows(demo, [a, b], [str(g[a])], frame, t, "annotations", None))
-    import pandas as pd
-
-    out = pd.concat(parts, ignore_index=True)
-    out["index"] = np.arange(len(out), dtype=np.int64)
-    return out
+    a, b = cuts[:-1], cuts[1:]
+    keep = ~null[a]
+    a, b = a[keep], b[keep]
+    return _rows(demo, a, [str(v) for v in g[a]], frame, t, "annotations", None, stops=b)
 
 
 # --- motion -----------------------------------------------------------------------
