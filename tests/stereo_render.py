@@ -182,29 +182,51 @@ def _background(size: tuple[int, int], colour: np.ndarray, rng: np.random.Genera
 
 
 def _blend(img: np.ndarray, mask: np.ndarray, colour: np.ndarray) -> None:
-    a = (mask.astype(np.float64) / 255.0)[..., None]
-    img *= 1 - a
-    img += a * colour[None, None, :]
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0 or h == 0:
+        return
+    a = (mask[y:y + h, x:x + w].astype(np.float64) / 255.0)[..., None]
+    roi = img[y:y + h, x:x + w]
+    roi *= 1 - a
+    roi += a * colour[None, None, :]
 
 
 SS = 4  # supersampling factor of the masks
 
 
-def _hi(p: np.ndarray) -> np.ndarray:
-    """Pixel coordinates → fixed-point (shift 4) coordinates of the supersampled canvas."""
-    return np.round(((p + 0.5) * SS - 0.5) * 16).astype(np.int32)
+def _roi(size: tuple[int, int], pts: np.ndarray, margin: int) -> tuple[int, int, int, int]:
+    w, h = size
+    x0 = int(np.clip(np.floor(pts[:, 0].min()) - margin, 0, w))
+    y0 = int(np.clip(np.floor(pts[:, 1].min()) - margin, 0, h))
+    x1 = int(np.clip(np.ceil(pts[:, 0].max()) + margin + 1, 0, w))
+    y1 = int(np.clip(np.ceil(pts[:, 1].max()) + margin + 1, 0, h))
+    return x0, y0, x1, y1
 
 
-def _down(m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """Area-average a supersampled 0/255 mask to the image size: exact pixel coverage."""
-    return cv2.resize(m, size, interpolation=cv2.INTER_AREA)
+def _hi(p: np.ndarray, x0: int = 0, y0: int = 0) -> np.ndarray:
+    """Pixel coordinates → fixed-point (shift 4) coordinates of the supersampled canvas of a
+    region whose top-left pixel is (x0, y0)."""
+    q = p - np.array([x0, y0], dtype=np.float64)
+    return np.round(((q + 0.5) * SS - 0.5) * 16).astype(np.int32)
+
+
+def _coverage(size: tuple[int, int], pts: np.ndarray, margin: int, draw) -> np.ndarray:
+    """Exact pixel coverage (0–255) of a shape drawn on a supersampled canvas of its bounding box."""
+    w, h = size
+    out = np.zeros((h, w), np.uint8)
+    x0, y0, x1, y1 = _roi(size, pts, margin)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    hi = np.zeros(((y1 - y0) * SS, (x1 - x0) * SS), np.uint8)
+    draw(hi, x0, y0)
+    out[y0:y1, x0:x1] = cv2.resize(hi, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+    return out
 
 
 def _poly_mask(size: tuple[int, int], polys: list[np.ndarray]) -> np.ndarray:
-    w, h = size
-    m = np.zeros((h * SS, w * SS), np.uint8)
-    cv2.fillPoly(m, [_hi(p) for p in polys], 255, cv2.LINE_8, shift=4)
-    return _down(m, size)
+    pts = np.vstack(polys)
+    return _coverage(size, pts, 2, lambda hi, x0, y0: cv2.fillPoly(
+        hi, [_hi(p, x0, y0) for p in polys], 255, cv2.LINE_8, shift=4))
 
 
 def _disk_polygon(center: np.ndarray, normal: np.ndarray, r: float, n: int = 720) -> np.ndarray:
@@ -244,9 +266,9 @@ def render(rig: Rig, objects: list[Any], seed: int = 0, noise: float = 2.0,
                 z = float(np.mean(rig.depth(X, side)))
                 f = rig.K1[0, 0] if side == "left" else rig.K2[0, 0]
                 thick = max(2, int(round(SS * f * ob.wire / z)))
-                m = np.zeros((rig.size[1] * SS, rig.size[0] * SS), np.uint8)
-                cv2.polylines(m, [_hi(px)], False, 255, thick, cv2.LINE_8, shift=4)
-                _blend(img, _down(m, rig.size), GREEN)
+                m = _coverage(rig.size, px, thick // SS + 3, lambda hi, x0, y0, px=px, thick=thick: cv2.polylines(
+                    hi, [_hi(px, x0, y0)], False, 255, thick, cv2.LINE_8, shift=4))
+                _blend(img, m, GREEN)
             else:  # pragma: no cover
                 raise TypeError(type(ob))
         img += rng.normal(0, noise, img.shape)

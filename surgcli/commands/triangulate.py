@@ -45,6 +45,8 @@ def triangulate_cli(
     from surgcli.errors import UsageError
     from surgcli.vision import PRESETS, resolve_range
 
+    if target not in stereo.TARGETS:
+        raise UsageError(f"--target: expected one of {', '.join(stereo.TARGETS)}, got {target!r}")
     low, high = resolve_range(preset, hsv_low, hsv_high, target)
     region = None
     if target == "targets" and (region_preset or region_low or region_high):

@@ -100,8 +100,8 @@ def _check_counts(name: str, n_left: int, n_right: int, rate: float, kin: tuple[
                      f"({n - k_rows:+d}); frame k here is assumed to be kinematics row k, which the recording "
                      "does not confirm")
     if k_rate is not None and abs(k_rate - rate) > 1e-3 * k_rate:
-        mismatch.append(f"video at {rate:.6g} Hz, kinematics at {k_rate:.6g} Hz")
-        notes.append(f"{name}: video rate {rate:.6g} Hz differs from the kinematics rate {k_rate:.6g} Hz")
+        mismatch.append(f"frames at {rate:.6g} Hz, kinematics at {k_rate:.6g} Hz")
+        notes.append(f"{name}: frame rate {rate:.6g} Hz differs from the kinematics rate {k_rate:.6g} Hz")
     info["frame_count_mismatch"] = "; ".join(mismatch) if mismatch else None
 
 

@@ -1,0 +1,196 @@
+"""``surg triangulate`` through the CLI, checked via the library and the ground truth."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from surgcli.calibration import write_opencv
+from surgcli.cli import app
+from surgcli.schema import read_table
+from tests import stereo_render as sr
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    d = tmp_path_factory.mktemp("tri")
+    rig = sr.default_rig(size=(640, 480))
+    write_opencv(rig.calibration(), d / "calib.yaml")
+    needle = sr.Needle(center=np.array([0.003, -0.004, 0.22]), normal=sr.tilt_normal(25, -15), wire=0.0012)
+    a, b = sr.render(rig, [needle], seed=3)
+    cv2.imwrite(str(d / "left.png"), a)
+    cv2.imwrite(str(d / "right.png"), b)
+    blank_l, blank_r = sr.render(rig, [], seed=4)
+    cv2.imwrite(str(d / "blank_left.png"), blank_l)
+    cv2.imwrite(str(d / "blank_right.png"), blank_r)
+    ring = sr.Ring(center=np.array([0.0, 0.004, 0.24]), normal=sr.tilt_normal(30, -10), line=0.002)
+    a, b = sr.render(rig, [ring], seed=5)
+    cv2.imwrite(str(d / "ring_left.png"), a)
+    cv2.imwrite(str(d / "ring_right.png"), b)
+    tg = sr.Targets(plane_center=np.array([0.0, 0.005, 0.25]), normal=sr.tilt_normal(30, 0), disk_radius=0.003)
+    a, b = sr.render(rig, [tg], seed=6)
+    cv2.imwrite(str(d / "t_left.png"), a)
+    cv2.imwrite(str(d / "t_right.png"), b)
+    big = sr.default_rig(size=(1280, 960))
+    write_opencv(big.calibration(), d / "big.yaml")
+    return {"dir": d, "needle": needle, "ring": ring, "targets": tg}
+
+
+def _run(runner, args: list[str]):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def _one_line_error(result, code: int, text: str) -> None:
+    assert result.exit_code == code, result.output
+    err = result.stderr if hasattr(result, "stderr") else result.output
+    lines = [ln for ln in err.splitlines() if ln.startswith("surg: error:")]
+    assert len(lines) == 1 and text in lines[0], err
+    assert "Traceback" not in err
+
+
+def test_needle_json(runner, scene: dict) -> None:
+    d = scene["dir"]
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", d / "calib.yaml", "--json",
+                      "--overlay", d / "ov.png"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["units"] == "m"
+    truth = scene["needle"].truth()
+    assert np.linalg.norm(np.array(doc["center"]) - truth["center"]) < 0.001
+    assert sr.angle_deg(np.array(doc["normal"]), truth["normal"]) < 3.0
+    R = np.array(doc["rotation"])
+    np.testing.assert_allclose(R[:, 2], doc["normal"])
+    assert len(doc["quaternion"]) == 4 and len(doc["end_points"]) == 2
+    assert doc["n_points"] > 20 and 0 < doc["rms_residual_m"] < 0.001
+    ov = cv2.imread(str(d / "ov.png"))
+    assert ov is not None and ov.shape == (480, 640, 3)
+    assert np.any(ov != cv2.imread(str(d / "left.png")))
+    # -o writes the same JSON to a file
+    out = d / "needle.json"
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", d / "calib.yaml", "-o", out])
+    assert r.exit_code == 0 and json.loads(out.read_text())["center"] == doc["center"]
+
+
+def test_circle_and_targets(runner, scene: dict) -> None:
+    d = scene["dir"]
+    r = _run(runner, ["triangulate", d / "ring_left.png", d / "ring_right.png", "--calib", d / "calib.yaml",
+                      "--target", "circle", "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert {"center", "normal", "radius", "rotation", "units"} <= set(doc)
+    assert np.linalg.norm(np.array(doc["center"]) - scene["ring"].center) < 0.001
+    assert abs(doc["radius"] - 0.025) < 0.0005
+    r = _run(runner, ["triangulate", d / "t_left.png", d / "t_right.png", "--calib", d / "calib.yaml",
+                      "--target", "targets", "--region-preset", "tissue", "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    got = np.array(doc["centers"])
+    truth = scene["targets"].centers()
+    assert len(got) == len(truth)
+    for c in truth:
+        assert np.min(np.linalg.norm(got - c, axis=1)) < 0.001
+    # the table form prints without --json
+    r = _run(runner, ["triangulate", d / "t_left.png", d / "t_right.png", "--calib", d / "calib.yaml",
+                      "--target", "targets", "--hsv-low", "170,100,80", "--hsv-high", "10,255,255"])
+    assert r.exit_code == 0 and "target\tx\ty\tz" in r.stdout
+
+
+def test_no_needle_pixels(runner, scene: dict) -> None:
+    d = scene["dir"]
+    out = d / "none.json"
+    r = _run(runner, ["triangulate", d / "blank_left.png", d / "blank_right.png", "--calib", d / "calib.yaml",
+                      "-o", out])
+    _one_line_error(r, 1, f"no needle-coloured pixels in {d / 'blank_left.png'} (HSV 40,80,40–85,255,255)")
+    assert not out.exists()
+
+
+def test_wrong_size_and_bad_calibration(runner, scene: dict, tmp_path: Path) -> None:
+    d = scene["dir"]
+    out = tmp_path / "x.json"
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", d / "big.yaml", "-o", out])
+    _one_line_error(r, 1, "left.png: image is 640×480 but the calibration")
+    assert not out.exists()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("%YAML:1.0\nK1: [1, 2\n")
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", bad, "-o", out])
+    _one_line_error(r, 1, "not a readable OpenCV FileStorage file")
+    assert not out.exists()
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", d / "calib.yaml",
+                      "--hsv-low", "200,0,0", "--hsv-high", "10,255,255"])
+    _one_line_error(r, 2, "--hsv-low: 200,0,0 is out of range")
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png"])
+    _one_line_error(r, 2, "--calib FILE is required")
+    r = _run(runner, ["triangulate", d / "left.png", d / "right.png", "--calib", d / "calib.yaml", "--target", "x"])
+    _one_line_error(r, 2, "--target: expected one of needle, circle, targets")
+
+
+def test_many_frames_to_objects_table(runner, scene: dict, tmp_path: Path) -> None:
+    d = scene["dir"]
+    for side in ("left", "right"):
+        (tmp_path / "rec" / side).mkdir(parents=True)
+    for k, (a, b) in enumerate([("left.png", "right.png"), ("blank_left.png", "blank_right.png")]):
+        (tmp_path / "rec" / "left" / f"{k:03d}.png").write_bytes((d / a).read_bytes())
+        (tmp_path / "rec" / "right" / f"{k:03d}.png").write_bytes((d / b).read_bytes())
+    out = tmp_path / "objects.parquet"
+    r = _run(runner, ["triangulate", tmp_path / "rec" / "left", tmp_path / "rec" / "right", "--calib",
+                      d / "calib.yaml", "-o", out, "--rate", "15"])
+    assert r.exit_code == 0, r.output
+    t = read_table(out, kind="objects")
+    assert t.meta["units"] == "m"
+    assert t.df["ok"].tolist() == [True, False]
+    assert t.df["demo"].tolist() == ["rec", "rec"]
+    np.testing.assert_allclose(t.df["t"], [0, 1 / 15])
+    assert np.linalg.norm(t.df.loc[0, ["x", "y", "z"]].to_numpy(float) - scene["needle"].center) < 0.001
+    assert abs(t.df.loc[0, "radius"] - 0.012) < 0.0005
+    # through a frames table from `surg ingest`, which remembers the calibration
+    frames = tmp_path / "frames.parquet"
+    r = _run(runner, ["ingest", tmp_path / "rec", "--calib", d / "calib.yaml", "--rate", "15", "-o", frames])
+    assert r.exit_code == 0, r.output
+    out2 = tmp_path / "objects2.parquet"
+    r = _run(runner, ["triangulate", frames, "-o", out2])
+    assert r.exit_code == 0, r.output
+    t2 = read_table(out2, kind="objects")
+    np.testing.assert_allclose(t2.df[["x", "y", "z"]].to_numpy(float), t.df[["x", "y", "z"]].to_numpy(float))
+    r = _run(runner, ["triangulate", tmp_path / "rec" / "left", tmp_path / "rec" / "right", "--calib",
+                      d / "calib.yaml", "--overlay", tmp_path / "o.png", "-o", tmp_path / "o.parquet"])
+    _one_line_error(r, 2, "--overlay draws one pair")
+
+
+def _readme_commands() -> list[str]:
+    text = (REPO / "README.md").read_text()
+    m = re.search(r"### Stereo.*?```sh\n(.*?)```", text, re.S)
+    if m is None:
+        pytest.skip("README has no stereo tour yet")
+    cmds, cur = [], ""
+    for line in m.group(1).splitlines():
+        line = line.split("  #")[0].rstrip()
+        if not line:
+            continue
+        cur += line.rstrip("\\").strip() + " "
+        if not line.endswith("\\"):
+            cmds.append(cur.strip())
+            cur = ""
+    return cmds
+
+
+def test_readme_stereo_tour_runs(runner, sample_data: Path, tmp_path: Path, monkeypatch) -> None:
+    if not (sample_data / "stereo" / "calib.yaml").is_file():
+        pytest.skip("sample_data/stereo is not generated")
+    (tmp_path / "out").mkdir()
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sample_data").symlink_to(sample_data)
+    cmds = _readme_commands()
+    assert cmds
+    for cmd in cmds:
+        args = shlex.split(cmd)
+        assert args[0] == "surg"
+        r = runner.invoke(app, args[1:])
+        assert r.exit_code == 0, f"{cmd}\n{r.output}"
