@@ -23,6 +23,11 @@ demo: $(VENV)/.installed
 	@mkdir -p $(OUT)
 	$(SURG) ingest $(SAMPLE)/jigsaws -o $(OUT)/demos.parquet
 	$(SURG) info $(OUT)/demos.parquet
+	$(SURG) segment $(OUT)/demos.parquet --method annotations -o $(OUT)/segments.parquet
+	$(SURG) segment $(OUT)/demos.parquet --method motion -o $(OUT)/motion.parquet
+	$(SURG) eval segments $(OUT)/motion.parquet $(OUT)/segments.parquet
+	$(SURG) segment $(SAMPLE)/segment/clamp.parquet --method phases --gripper state_3 -o $(OUT)/phases.parquet
+	$(SURG) eval segments $(OUT)/phases.parquet $(SAMPLE)/segment/clamp_phases.parquet
 	$(SURG) ingest $(SAMPLE)/dvrk_csv/PSM1-measured_cp.csv $(SAMPLE)/dvrk_csv/PSM1-setpoint_cp.csv \
 	    $(SAMPLE)/dvrk_csv/PSM1_jaw_measured_js.csv -o $(OUT)/dvrk.parquet
 	$(SURG) ingest $(SAMPLE)/dvrk_csv/custom.csv --column-map $(SAMPLE)/dvrk_csv/custom.map.json -o $(OUT)/custom.parquet

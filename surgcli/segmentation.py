@@ -307,7 +307,7 @@ def _rows(demo: str, bounds: Sequence[int], labels: Sequence[str], frame: np.nda
         s, e = b[:-1], b[1:]
     else:
         s, e = b, np.asarray(stops, dtype=np.int64)
-    dt = float(np.median(np.diff(t))) if n > 1 else 0.0
+    dt = float(np.median(np.diff(t))) if n > 1 else float("nan")  # one sample: duration unknown
     start = frame[s]
     stop = frame[e - 1] + 1
     t_start = t[s]
