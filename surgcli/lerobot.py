@@ -1000,7 +1000,8 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                                    else "delta actions of the last frame are zero" if plan.mode == "delta"
                                    else None)},
                 "conventions": _conventions(meta, state_cols),
-                "timing": {"fps": rate, "resampled": resample,
+                "timing": {"fps": rate, "resampled": any("resampled_from" in r for r in writer.episode_records),
+                           "fps_option": fps,
                            "method": ({"quaternions": "slerp (surgcli.kinematics.slerp)", "other": "linear",
                                        "labels, tasks, flags, video": "nearest sample in time"}
                                       if resample else None),
@@ -1024,7 +1025,8 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
             raise DataError(f"{out}: self-check of the written dataset failed: {exc}") from None
         report = ExportReport(path=out, version=ver, episodes=len(demos), frames=writer.total_frames, fps=rate,
                               tasks=len(writer.tasks), subtasks=len(writer.subtasks) if seg_df is not None else 0,
-                              video_keys=[v.key for v in video_plans], resampled=resample)
+                              video_keys=[v.key for v in video_plans],
+                              resampled=bool(provenance["timing"]["resampled"]))
     log.info(report.describe())
     return report
 
