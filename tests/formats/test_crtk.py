@@ -219,3 +219,16 @@ def test_resample_slerp_with_nan_rows():
     np.testing.assert_allclose(out[0], [0, 0, np.sin(a / 4), np.cos(a / 4)], atol=1e-12)
     assert np.isnan(out[1]).all() and np.isnan(out[2]).all()       # a NaN end: no interpolation
     np.testing.assert_array_equal(out[3], [0, 0, 0, 1.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.001, 1.0), min_size=2, max_size=30), st.floats(-5, 5), st.floats(-5, 5),
+       st.lists(st.floats(0.0, 1.0), min_size=1, max_size=20))
+def test_resample_property_linear_exact(gaps, a, b, fracs):
+    """Linear signals are reproduced exactly inside the stream, and samples at their own stamps."""
+    t = np.concatenate([[0.0], np.cumsum(gaps)])
+    v = (a + b * t)[:, None]
+    dst = np.array(fracs) * t[-1]
+    out = crtk.resample(t, v, dst, tolerance=2.0)
+    np.testing.assert_allclose(out[:, 0], a + b * dst, atol=1e-9)
+    np.testing.assert_array_equal(crtk.resample(t, v, t, tolerance=1e-12), v)
