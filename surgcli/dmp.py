@@ -420,6 +420,22 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
 
 # --- rollout ----------------------------------------------------------------------
 
+_BASIS: dict[tuple[int, int, float, float], FloatArray] = {}
+
+
+def _rollout_basis(m: int, n_basis: int, alpha_x: float, overlap: float) -> FloatArray:
+    """:func:`basis` at ``s = 0, 1/m, …, 1`` (cached; read-only), shape (m + 1, n_basis)."""
+    key = (m, n_basis, alpha_x, overlap)
+    b = _BASIS.get(key)
+    if b is None:
+        b = basis(np.arange(m + 1) / m, n_basis, alpha_x, overlap)
+        b.setflags(write=False)
+        if len(_BASIS) > 64:
+            _BASIS.clear()
+        _BASIS[key] = b
+    return b
+
+
 def _expm(a: FloatArray) -> FloatArray:
     """Matrix exponential of a small square matrix (scaling and squaring, Taylor 20)."""
     norm = float(np.abs(a).sum(axis=1).max())
@@ -502,11 +518,10 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     h = 1.0 / k_steps
     # orientation substeps keep RK4 accurate on coarse grids (alpha h <= 0.1 per substep)
     sub = max(1, int(math.ceil(g.alpha * h / 0.1 - 1e-9)))
-    f_lin = np.einsum("mn,snd->msd", basis(np.arange(k_steps + 1) / k_steps, n_basis, g.alpha_x, g.overlap),
-                      w_lin)  # (K+1, S, D)
     m_rot = k_steps * sub
-    f_rot = np.einsum("mn,snd->mds", basis(np.arange(2 * m_rot + 1) / (2.0 * m_rot), n_basis, g.alpha_x,
-                                           g.overlap), w_rot)  # (2 K sub + 1, 3, S)
+    b_rot = _rollout_basis(2 * m_rot, n_basis, g.alpha_x, g.overlap)
+    f_lin = np.einsum("mn,snd->msd", b_rot[::2 * sub], w_lin)  # (K+1, S, D)
+    f_rot = np.einsum("mn,snd->mds", b_rot, w_rot)  # (2 K sub + 1, 3, S)
 
     # position and gripper: exact first-order-hold discretisation
     phi, g0, g1 = _foh(h, g)
@@ -519,7 +534,22 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     vs = np.empty((k_steps + 1, s_count, d))
     zs[0], vs[0] = z, v
     du = np.diff(f_lin, axis=0) / h
-    for k in range(k_steps):
+    if s_count == 1:  # one action: the same recursion on Python floats
+        zl, vl = z[0].tolist(), v[0].tolist()
+        ul, dul = f_lin[:, 0].tolist(), du[:, 0].tolist()
+        zo, vo = [zl], [vl]
+        dims = range(d)
+        for k in range(k_steps):
+            u, dk = ul[k], dul[k]
+            zl, vl = ([p00 * zl[i] + p01 * vl[i] + a0 * u[i] + b0 * dk[i] for i in dims],
+                      [p10 * zl[i] + p11 * vl[i] + a1 * u[i] + b1 * dk[i] for i in dims])
+            zo.append(zl)
+            vo.append(vl)
+        zs[:, 0], vs[:, 0] = zo, vo
+        k_steps_lin = 0
+    else:
+        k_steps_lin = k_steps
+    for k in range(k_steps_lin):
         u = f_lin[k]
         z, v = (p00 * z + p01 * v + a0 * u + b0 * du[k], p10 * z + p11 * v + a1 * u + b1 * du[k])
         zs[k + 1], vs[k + 1] = z, v
@@ -535,6 +565,9 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     hh, h6 = 0.5 * hr, hr / 6.0
     d1, d2, d3, d4 = (np.empty((6, s_count)) for _ in range(4))
     pi2 = math.pi ** 2
+    if s_count == 1:  # one action: the same scheme on Python floats (numpy call overhead dominates)
+        ys[:, :, 0] = _rot_rk4_one(y[:, 0].tolist(), f_rot[:, :, 0].tolist(), hr, sub, k_steps, al, ab)
+        m_rot = 0
     for k in range(m_rot):
         _rot_rhs(y, f_rot[2 * k], al, ab, d1)
         fm = f_rot[2 * k + 1]
@@ -555,6 +588,46 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     quat = quat_mul(quat_from_rotvec(-e_all), goal_q[:, None, :])
     return BatchRollout(lin=(zs + goal_lin[None]).transpose(1, 0, 2), dlin=vs.transpose(1, 0, 2),
                         quat=quat, eta=etas.transpose(2, 0, 1))
+
+
+def _rot_rk4_one(y0: list[float], f: list[list[float]], hr: float, sub: int, k_steps: int, al: float,
+                 ab: float) -> list[list[float]]:
+    """:func:`rollout_batch`'s orientation RK4 for one action, on Python floats.
+
+    ``y0`` is ``(e, eta)`` (6 floats), ``f`` the forcing term at every half
+    substep (``2 K sub + 1`` rows of 3); returns ``K + 1`` rows of ``(e, eta)``.
+    """
+    sqrt, tan, pi = math.sqrt, math.tan, math.pi
+
+    def rhs(ex: float, ey: float, ez: float, wx: float, wy: float, wz: float,
+            fv: list[float]) -> tuple[float, float, float, float, float, float]:
+        th2 = ex * ex + ey * ey + ez * ez + 1e-60
+        half = 0.5 * sqrt(th2)
+        c = (1.0 - half / tan(half)) / th2
+        dot = ex * wx + ey * wy + ez * wz
+        return (c * (wx * th2 - ex * dot) - wx - 0.5 * (ey * wz - ez * wy),
+                c * (wy * th2 - ey * dot) - wy - 0.5 * (ez * wx - ex * wz),
+                c * (wz * th2 - ez * dot) - wz - 0.5 * (ex * wy - ey * wx),
+                ab * ex - al * wx + fv[0], ab * ey - al * wy + fv[1], ab * ez - al * wz + fv[2])
+
+    hh, h6 = 0.5 * hr, hr / 6.0
+    y = list(y0)
+    out = [list(y)]
+    for k in range(k_steps * sub):
+        fa, fm, fb = f[2 * k], f[2 * k + 1], f[2 * k + 2]
+        a = rhs(*y, fa)
+        b = rhs(*[y[i] + hh * a[i] for i in range(6)], fm)
+        c = rhs(*[y[i] + hh * b[i] for i in range(6)], fm)
+        d = rhs(*[y[i] + hr * c[i] for i in range(6)], fb)
+        y = [y[i] + h6 * (a[i] + d[i] + 2.0 * (b[i] + c[i])) for i in range(6)]
+        th2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
+        if th2 > pi * pi:
+            th = sqrt(th2)
+            k2 = 1.0 - 2.0 * pi / th
+            y[0], y[1], y[2] = y[0] * k2, y[1] * k2, y[2] * k2
+        if (k + 1) % sub == 0:
+            out.append(list(y))
+    return out
 
 
 def _jr_inv_minus_identity(e: FloatArray, w: FloatArray) -> FloatArray:
