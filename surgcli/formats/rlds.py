@@ -297,6 +297,7 @@ def episode_demo(fmap: Mapping[str, Any], ds: Dataset, name: str, where: str, op
     def named(prefix: str, arr: np.ndarray, names: list[str] | None, parts: list[str] | None = None) -> None:
         k = arr.shape[1]
         if names is not None:
+            names = [x.strip() for x in names]
             if len(names) != k:
                 raise UsageError(f"--{prefix}-names: expected {k} names ({prefix} has {k} values per step), "
                                  f"got {len(names)}")
