@@ -40,6 +40,17 @@ demo: $(VENV)/.installed
 	$(SURG) score-cut $(SAMPLE)/score/cuts/cut_offset3.csv --center 0,0 --overlay $(OUT)/cut_overlay.png
 	$(SURG) eval repeatability $(SAMPLE)/score/trials.csv
 	$(SURG) eval insertion $(SAMPLE)/score/human.csv $(SAMPLE)/score/robot.csv
+	$(SURG) calibrate-stereo --left '$(SAMPLE)/stereo/boards/left*.jpg' --right '$(SAMPLE)/stereo/boards/right*.jpg' \
+	    --board 9x6 --square 0.015 -o $(OUT)/stereo.yaml
+	$(SURG) triangulate $(SAMPLE)/stereo/needle/left.jpg $(SAMPLE)/stereo/needle/right.jpg \
+	    --calib $(SAMPLE)/stereo/calib.yaml --json --overlay $(OUT)/needle_overlay.png
+	$(SURG) triangulate $(SAMPLE)/stereo/ring/left.jpg $(SAMPLE)/stereo/ring/right.jpg \
+	    --calib $(SAMPLE)/stereo/calib.yaml --target circle --json
+	$(SURG) triangulate $(SAMPLE)/stereo/targets/left.jpg $(SAMPLE)/stereo/targets/right.jpg \
+	    --calib $(SAMPLE)/stereo/calib.yaml --target targets --region-preset tissue
+	$(SURG) ingest $(SAMPLE)/stereo/seq --calib $(SAMPLE)/stereo/calib.yaml --rate 30 -o $(OUT)/frames.parquet
+	$(SURG) triangulate $(OUT)/frames.parquet -o $(OUT)/needle_objects.parquet
+	$(SURG) calibrate-pnp $(SAMPLE)/stereo/pnp_points.csv --calib $(SAMPLE)/stereo/calib.yaml -o $(OUT)/camera_from_base.json
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -n 2 tests

@@ -174,6 +174,27 @@ class Targets:
         return {"centers": self.centers()}
 
 
+@dataclass
+class Board:
+    """A chessboard with ``cols × rows`` inner corners and ``square`` m squares, on a white margin."""
+
+    center: np.ndarray
+    normal: np.ndarray
+    spin_deg: float = 0.0
+    cols: int = 9
+    rows: int = 6
+    square: float = 0.02
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray]:
+        return frame_from_normal(self.normal, self.spin_deg)
+
+    def corners(self) -> np.ndarray:
+        """Inner corners, row by row (OpenCV's order for an unrotated board), shape (cols*rows, 3)."""
+        e1, e2 = self.basis()
+        i, j = np.meshgrid(np.arange(self.cols) - (self.cols - 1) / 2, np.arange(self.rows) - (self.rows - 1) / 2)
+        return self.center + self.square * (i.reshape(-1, 1) * e1 + j.reshape(-1, 1) * e2)
+
+
 def _background(size: tuple[int, int], colour: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     w, h = size
     low = rng.normal(0, 6, (h // 16 + 1, w // 16 + 1, 3)).astype(np.float32)
@@ -255,6 +276,22 @@ def render(rig: Rig, objects: list[Any], seed: int = 0, noise: float = 2.0,
                 for c in ob.centers():
                     poly = rig.project(_disk_polygon(c, ob.normal, ob.disk_radius), side)
                     _blend(img, _poly_mask(rig.size, [poly]), RED)
+            elif isinstance(ob, Board):
+                e1, e2 = ob.basis()
+                sq = ob.square
+
+                def quad(a: float, b: float, wa: float, wb: float, ob: Board = ob, e1=e1, e2=e2) -> np.ndarray:
+                    c = [ob.center + (a + da) * e1 + (b + db) * e2 for da, db in ((0, 0), (wa, 0), (wa, wb), (0, wb))]
+                    return np.concatenate([np.linspace(c[k], c[(k + 1) % 4], 12, endpoint=False) for k in range(4)])
+
+                hw_, hh_ = (ob.cols + 1) / 2 * sq, (ob.rows + 1) / 2 * sq
+                m = 1.5 * sq
+                _blend(img, _poly_mask(rig.size, [rig.project(quad(-hw_ - m, -hh_ - m, 2 * (hw_ + m),
+                                                                   2 * (hh_ + m)), side)]),
+                       np.array([235.0, 235.0, 235.0]))
+                blacks = [rig.project(quad(-hw_ + i * sq, -hh_ + j * sq, sq, sq), side)
+                          for i in range(ob.cols + 1) for j in range(ob.rows + 1) if (i + j) % 2 == 0]
+                _blend(img, _poly_mask(rig.size, blacks), np.array([20.0, 20.0, 20.0]))
             elif isinstance(ob, Ring):
                 outer = rig.project(_disk_polygon(ob.center, ob.normal, ob.radius + ob.line / 2), side)
                 inner = rig.project(_disk_polygon(ob.center, ob.normal, ob.radius - ob.line / 2), side)
@@ -300,6 +337,17 @@ def target_scenes() -> list[Targets]:
         Targets(plane_center=np.array([-0.01, -0.01, 0.22]), normal=tilt_normal(-15, 20),
                 offsets=[(-0.03, 0.0), (-0.01, 0.012), (0.012, -0.01)]),
     ]
+
+
+def board_scenes() -> list[Board]:
+    """Chessboard poses for a stereo calibration at 0.25–0.35 m."""
+    out = []
+    for k, (tx, ty, ax, ay, spin, z) in enumerate([(0, 0, 0, 0, 0, 0.30), (-0.03, 0.01, 20, -15, 5, 0.28),
+                                                   (0.03, -0.01, -20, 15, -8, 0.32), (0.0, 0.02, 30, 20, 10, 0.35),
+                                                   (0.02, 0.0, -25, -25, -5, 0.27), (-0.02, -0.02, 10, 30, 15, 0.33)]):
+        del k
+        out.append(Board(center=np.array([tx, ty, z]), normal=tilt_normal(ax, ay), spin_deg=spin, square=0.015))
+    return out
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> float:

@@ -100,6 +100,24 @@ def test_mismatched_pair_is_rejected(opencv_samples: Path) -> None:
     assert {"left04.jpg", "left05.jpg"} <= rejected
 
 
+def test_calibrate_rendered_boards_recovers_the_rig(tmp_path: Path) -> None:
+    """Chessboards rendered through a known rig (distortion, toe-in): calibration finds it again."""
+    from tests.stereo_render import board_scenes, render
+
+    rig = default_rig(size=(640, 480))
+    for k, board in enumerate(board_scenes()):
+        a, b = render(rig, [board], seed=k, noise=1.0)
+        cv2.imwrite(str(tmp_path / f"l{k}.png"), a)
+        cv2.imwrite(str(tmp_path / f"r{k}.png"), b)
+    calib, report = calibrate_stereo(str(tmp_path / "l*.png"), str(tmp_path / "r*.png"), (9, 6), 0.015)
+    assert all(p.used for p in report.pairs)
+    assert calib.baseline == pytest.approx(np.linalg.norm(rig.T), abs=0.0005)
+    np.testing.assert_allclose(calib.T, rig.T, atol=0.001)
+    np.testing.assert_allclose(calib.K1[:2, :2], rig.K1[:2, :2], rtol=0.01)
+    ang = np.degrees(np.arccos(np.clip((np.trace(calib.R.T @ rig.R) - 1) / 2, -1, 1)))
+    assert ang < 0.2
+
+
 def test_calibrate_errors(opencv_samples: Path, tmp_path: Path) -> None:
     with pytest.raises(UsageError, match="no images match"):
         calibrate_stereo(str(tmp_path / "nothing*.jpg"), str(opencv_samples / "right0*.jpg"), (9, 6), 0.025)

@@ -8,6 +8,8 @@ Writes ``out/stereo/``:
 * ``ring/left.jpg``, ``ring/right.jpg`` — a dark pattern ring on white gauze;
 * ``targets/left.jpg``, ``targets/right.jpg`` — red targets on a tan tissue patch;
 * ``seq/left/000.jpg …``, ``seq/right/…`` — four frames of a moving needle;
+* ``boards/left01.jpg …``, ``boards/right01.jpg …`` — six chessboard pairs (9×6 inner corners,
+  15 mm squares) for ``surg calibrate-stereo``;
 * ``pnp_points.csv`` — tool-tip points (robot base frame, m) and their left pixels;
 * ``truth.json`` — the ground truth of all of the above (metres, left-camera frame).
 
@@ -79,6 +81,14 @@ def make(out: Path) -> None:
         _jpg(root / "seq" / "right" / f"{k:03d}.jpg", b)
         seq.append(as_list(nd.truth()))
     truth["seq"] = seq
+
+    for k, board in enumerate(sr.board_scenes()):
+        a, b = sr.render(rig, [board], seed=30 + k, noise=1.0)
+        _jpg(root / "boards" / f"left{k + 1:02d}.jpg", a)
+        _jpg(root / "boards" / f"right{k + 1:02d}.jpg", b)
+    truth["boards"] = {"inner_corners": [9, 6], "square_m": 0.015, "pairs": len(sr.board_scenes())}
+    truth["calibration"] = {"K1": rig.K1.tolist(), "D1": rig.D1.tolist(), "K2": rig.K2.tolist(),
+                            "D2": rig.D2.tolist(), "R": rig.R.tolist(), "T": rig.T.tolist()}
 
     # PnP: tool-tip points in a robot base frame and their (noisy) left pixels
     rng = np.random.default_rng(7)
