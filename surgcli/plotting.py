@@ -346,9 +346,9 @@ def plot_score_cut(result: CutScore, size: tuple[float, float] = (7.0, 7.0), dpi
     Parameters
     ----------
     result : CutScore
-        From :func:`surgcli.scoring.score_cut` (its ``geometry`` is drawn).
+        From :func:`surgcli.scoring.score_cut` (its :meth:`~surgcli.scoring.CutScore.shapes` are drawn).
     """
-    g = result.geometry
+    g = result.shapes()
     fig = _figure(size, dpi)
     ax = fig.add_subplot(1, 1, 1)
     for p in _patch(g["piece"], facecolor="0.85", edgecolor="0.3", lw=1.0, label="piece"):

@@ -126,6 +126,17 @@ class CutScore:
     scale: float | None = None
     geometry: dict[str, Any] = field(default_factory=dict, repr=False)
     image: NDArray[np.uint8] | None = field(default=None, repr=False)
+    mask: NDArray[np.bool_] | None = field(default=None, repr=False)
+
+    def shapes(self) -> dict[str, Any]:
+        """Shapely geometries (mm) of ``piece``, ``c_inner``, ``c_outer``, ``pattern``, ``e_inner``, ``e_outer``.
+
+        Scores of images are computed on the raster; their polygons are built
+        here, on demand (slow for a mask with many thousands of holes).
+        """
+        if not self.geometry and self.mask is not None and self.scale is not None:
+            self.geometry = score_piece(piece_from_mask(self.mask, self.scale, self.source), self.pattern).geometry
+        return self.geometry
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form: ``q``, ``q_raw``, ``e_inner_mm2``, ``e_outer_mm2``, ``annulus_mm2``, ``pattern`` …"""
@@ -275,6 +286,94 @@ def score_piece(piece_mm: BaseGeometry, pattern: Pattern) -> CutScore:
                     annulus_mm2=annulus, piece_mm2=float(piece_mm.area), pattern=pattern,
                     geometry={"piece": piece_mm, "c_inner": c_in, "c_outer": c_out,
                               "pattern": circle_polygon(c, r), "e_inner": e_in_geom, "e_outer": e_out_geom})
+
+
+def _pixel_coverage(cols: NDArray[np.intp], rows: NDArray[np.intp], s: float, center: tuple[float, float],
+                    circle: BaseGeometry) -> NDArray[np.float64]:
+    """Fraction of each pixel square (side ``s`` mm, centred on ``(col, row)·s``) inside a circle polygon.
+
+    Pixels whose farthest corner is within the polygon's inradius count 1,
+    pixels whose nearest point is beyond its circumradius 0; the few the
+    boundary crosses are intersected exactly with shapely.
+    """
+    import shapely
+
+    ring = np.asarray(circle.exterior.coords)[:-1]
+    rho = float(np.hypot(ring[0, 0] - center[0], ring[0, 1] - center[1]))  # circumradius
+    inradius = rho * math.cos(math.pi / len(ring))
+    x = cols * s - center[0]
+    y = rows * s - center[1]
+    near = np.hypot(np.maximum(np.abs(x) - s / 2, 0.0), np.maximum(np.abs(y) - s / 2, 0.0))
+    far = np.hypot(np.abs(x) + s / 2, np.abs(y) + s / 2)
+    cov = (far <= inradius).astype(float)
+    edge = np.flatnonzero((near < rho) & (far > inradius))
+    if edge.size:
+        xe, ye = cols[edge] * s, rows[edge] * s
+        boxes = shapely.box(xe - s / 2, ye - s / 2, xe + s / 2, ye + s / 2)
+        shapely.prepare(circle)
+        cov[edge] = shapely.area(shapely.intersection(boxes, circle)) / (s * s)
+    return cov
+
+
+def score_mask(mask: NDArray[np.bool_], scale_m: float, pattern: Pattern, source: object = "<mask>",
+               method: str = "auto") -> CutScore:
+    """Eq. 1 for a mask; the same areas as ``score_piece(piece_from_mask(...))``.
+
+    The piece is the union of the mask's pixel squares (pixel ``(col, row)``
+    centred on ``(col, row)·scale_m``). ``method="polygon"`` builds that union
+    with shapely; ``"raster"`` sums each piece pixel's coverage of C_I and C_O
+    (``E_I`` = area of C_I minus the coverage of C_I, ``E_O`` = the pixels' area
+    minus their coverage of C_O), which stays fast for a mask with thousands of
+    holes; ``"auto"`` takes the polygon for masks of at most 4 runs per row on
+    average and the raster otherwise (benchmarks/score_cut.py).
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, cols)
+    scale_m : float, metres per pixel
+    pattern : Pattern
+    method : {"auto", "polygon", "raster"}
+
+    Returns
+    -------
+    CutScore
+        With ``mask`` set; :meth:`CutScore.shapes` builds the polygons when a picture needs them.
+    """
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 2:
+        raise DataError(f"{source}: expected a 2-D mask, got shape {m.shape}")
+    if not m.any():
+        raise DataError(f"{source}: the mask has no white (piece) pixels")
+    if method not in ("auto", "polygon", "raster"):
+        raise ValueError(f"score_mask: method must be auto, polygon or raster, got {method!r}")
+    if method == "auto":
+        runs = int(np.count_nonzero(m[:, 1:] & ~m[:, :-1]) + np.count_nonzero(m[:, 0]))
+        method = "polygon" if runs <= 4 * m.shape[0] else "raster"
+    if method == "polygon":
+        res = score_piece(piece_from_mask(m, scale_m, source), pattern)
+        res.source, res.input_kind, res.scale, res.mask = str(source), "mask", scale_m, m
+        return res
+    s = scale_m * 1000.0
+    c = (pattern.center[0] * 1000.0, pattern.center[1] * 1000.0)
+    r = pattern.radius * 1000.0
+    tol = pattern.tolerance * 1000.0
+    c_in = circle_polygon(c, r - tol)
+    c_out = circle_polygon(c, r + tol)
+    rows, cols = np.nonzero(m)
+    px = s * s
+    piece = len(rows) * px
+    e_in = max(0.0, float(c_in.area) - px * float(_pixel_coverage(cols, rows, s, c, c_in).sum()))
+    e_out = max(0.0, piece - px * float(_pixel_coverage(cols, rows, s, c, c_out).sum()))
+    annulus = pattern.annulus_m2() * 1e6
+    q_raw = 100.0 * (1.0 - (e_in + e_out) / annulus)
+    return CutScore(q=min(100.0, max(0.0, q_raw)), q_raw=q_raw, e_inner_mm2=e_in, e_outer_mm2=e_out,
+                    annulus_mm2=annulus, piece_mm2=piece, pattern=pattern, source=str(source), input_kind="mask",
+                    scale=scale_m, mask=m)
+
+
+def _mask_centroid_m(mask: NDArray[np.bool_], scale_m: float) -> tuple[float, float]:
+    rows, cols = np.nonzero(mask)
+    return float(cols.mean() * scale_m), float(rows.mean() * scale_m)
 
 
 # --- reading inputs -------------------------------------------------------------
@@ -442,6 +541,8 @@ def score_cut(path: str | os.PathLike[str], center: tuple[float, float] | None =
         raise UsageError("--hsv-low and --hsv-high go together; give both or neither")
     kind = input_kind(path, hsv_low is not None)
     image: NDArray[np.uint8] | None = None
+    piece: BaseGeometry | None = None
+    mask: NDArray[np.bool_] | None = None
     if kind == "polyline":
         if scale is not None:
             raise UsageError(f"{path}: --scale applies to images; a CSV polyline is already in metres")
@@ -461,19 +562,33 @@ def score_cut(path: str | os.PathLike[str], center: tuple[float, float] | None =
             mask = mask_from_photo(image, hsv_low, hsv_high)
             if not mask.any():
                 raise DataError(f"{path}: no pixel lies in the HSV range {hsv_low} .. {hsv_high}")
-        piece = piece_from_mask(mask, scale, path)
+        if not mask.any():
+            raise DataError(f"{path}: the mask has no white (piece) pixels")
+    if piece is not None:
+        minx, miny, maxx, maxy = piece.bounds
+        extent_m = max(maxx - minx, maxy - miny) / 1000.0
+    else:
+        assert mask is not None and scale is not None
+        rr, cc = np.nonzero(mask)
+        extent_m = (max(int(np.ptp(rr)), int(np.ptp(cc))) + 1) * scale
     if center is None:
-        cen = piece.centroid
-        center = (cen.x / 1000.0, cen.y / 1000.0)
+        if piece is not None:
+            cen = piece.centroid
+            center = (cen.x / 1000.0, cen.y / 1000.0)
+        else:
+            assert mask is not None and scale is not None
+            center = _mask_centroid_m(mask, scale)
         log.info(f"{path}: no --center given; the pattern is centred on the piece's centroid "
                  f"({center[0]:.6g}, {center[1]:.6g}) m, which cannot see an offset cut")
     pattern = Pattern(center=(float(center[0]), float(center[1])), diameter=diameter, tolerance=tolerance)
-    minx, miny, maxx, maxy = piece.bounds
-    extent_m = max(maxx - minx, maxy - miny) / 1000.0
     if extent_m > 20 * diameter or extent_m < diameter / 20:
         log.warning(f"{path}: the piece spans {extent_m:.6g} m against a {diameter:g} m pattern; "
                     f"are the coordinates (or --scale) in metres?")
-    result = score_piece(piece, pattern)
+    if piece is not None:
+        result = score_piece(piece, pattern)
+    else:
+        assert mask is not None and scale is not None
+        result = score_mask(mask, scale, pattern, path)
     result.source = str(path)
     result.input_kind = kind
     result.scale = scale
@@ -503,7 +618,13 @@ def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[n
     """
     import cv2
 
-    g = result.geometry
+    pat = result.pattern
+    c = (pat.center[0] * 1000.0, pat.center[1] * 1000.0)
+    r, tol = pat.radius * 1000.0, pat.tolerance * 1000.0
+    circles = {"c_inner": circle_polygon(c, r - tol), "c_outer": circle_polygon(c, r + tol),
+               "pattern": circle_polygon(c, r)}
+    raster = result.image is not None and result.scale is not None and result.mask is not None
+    g = {} if raster else result.shapes()
     if result.image is not None and result.scale is not None:
         src = result.image
         img = np.asarray(cv2.cvtColor(src, cv2.COLOR_GRAY2BGR) if src.ndim == 2 else src.copy(), dtype=np.uint8)
@@ -551,14 +672,25 @@ def overlay_image(result: CutScore, px_per_mm: float | None = None) -> NDArray[n
         a = (m.astype(np.float32) / 255.0 * 0.6)[:, :, None]
         canvas[:] = (canvas * (1 - a) + np.asarray(color, dtype=np.float32) * a).astype(np.uint8)
 
-    if draw_piece:
-        fill(img, g["piece"], (150, 150, 150))
-        outer, holes = rings(g["piece"])
-        cv2.polylines(img, outer + holes, True, (60, 60, 60), 1, cv2.LINE_AA, shift=4)
-    fill(img, g["e_inner"], COLOR_E_INNER)
-    fill(img, g["e_outer"], COLOR_E_OUTER)
+    def blend(canvas: NDArray[np.uint8], where: NDArray[np.bool_], color: tuple[int, int, int]) -> None:
+        canvas[where] = (canvas[where] * 0.4 + np.asarray(color, dtype=np.float32) * 0.6).astype(np.uint8)
+
+    if raster:
+        assert result.mask is not None and result.scale is not None
+        s = result.scale * 1000.0
+        rows, cols = np.indices(result.mask.shape)
+        d = np.hypot(cols * s - c[0], rows * s - c[1])
+        blend(img, (d <= r - tol) & ~result.mask, COLOR_E_INNER)
+        blend(img, result.mask & (d > r + tol), COLOR_E_OUTER)
+    else:
+        if draw_piece:
+            fill(img, g["piece"], (150, 150, 150))
+            outer, holes = rings(g["piece"])
+            cv2.polylines(img, outer + holes, True, (60, 60, 60), 1, cv2.LINE_AA, shift=4)
+        fill(img, g["e_inner"], COLOR_E_INNER)
+        fill(img, g["e_outer"], COLOR_E_OUTER)
     for key, color in (("c_inner", COLOR_BAND), ("c_outer", COLOR_BAND), ("pattern", COLOR_PATTERN)):
-        outer, _ = rings(g[key])
+        outer, _ = rings(circles[key])
         cv2.polylines(img, outer, True, color, 1, cv2.LINE_AA, shift=4)
     text = f"Q = {result.q:.2f}   E_I = {result.e_inner_mm2:.1f} mm2   E_O = {result.e_outer_mm2:.1f} mm2"
     scale_txt = max(0.35, min(1.0, img.shape[1] / 1400.0))

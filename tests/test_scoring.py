@@ -321,3 +321,34 @@ def test_overlay_of_a_mask_is_the_mask_picture(tmp_path: Path):
     rr = np.hypot(xs - 350, ys + 40 - 350)
     assert rr.size > 1000
     assert np.percentile(rr, 5) > 218 and np.percentile(rr, 95) < 232
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), r=st.floats(18.0, 32.0), dx=st.floats(-4, 4), dy=st.floats(-4, 4),
+       scale=st.sampled_from([2e-4, 3e-4, 5e-4]))
+def test_raster_score_equals_polygon_score(seed, r, dx, dy, scale):
+    """score_mask (raster coverage) and score_piece(piece_from_mask) compute the same areas."""
+    from surgcli.scoring import score_mask
+
+    rng = np.random.default_rng(seed)
+    n = int(0.07 / scale)
+    yy, xx = np.mgrid[0:n, 0:n] * (scale * 1000)
+    m = (xx - 35 - dx) ** 2 + (yy - 35 - dy) ** 2 <= r**2
+    m &= rng.random(m.shape) > 0.005  # holes
+    pat = Pattern((0.035, 0.035))
+    a = score_mask(m, scale, pat, method="raster")
+    b = score_mask(m, scale, pat, method="polygon")
+    assert b.e_inner_mm2 == score_piece(piece_from_mask(m, scale), pat).e_inner_mm2
+    assert a.e_inner_mm2 == pytest.approx(b.e_inner_mm2, abs=1e-6)
+    assert a.e_outer_mm2 == pytest.approx(b.e_outer_mm2, abs=1e-6)
+    assert a.piece_mm2 == pytest.approx(b.piece_mm2, rel=1e-9)
+
+
+def test_shapes_of_a_mask_score_are_built_on_demand():
+    from surgcli.scoring import score_mask
+
+    m = disk_mask(22)
+    res = score_mask(m, 1e-4, Pattern((0.035, 0.035)), method="raster")
+    assert res.geometry == {}
+    g = res.shapes()
+    assert g["e_inner"].area == pytest.approx(res.e_inner_mm2, abs=1e-6)
