@@ -111,3 +111,28 @@ def test_bad_input(case, runner, demos: Path, tmp_path: Path, sample_data: Path)
     _one_error(r, message)
     assert not out.exists()
     assert not list(tmp_path.glob(".out.parquet.*"))
+
+
+def test_readme_tour_commands_run(runner, sample_data: Path, tmp_path: Path, monkeypatch):
+    """Every command of the README's `surg segment` tour runs on sample_data (after `make demo`'s ingests)."""
+    import shlex
+
+    from surgcli.ingest import ingest
+    from surgcli.schema import write_table
+
+    readme = (sample_data.parent / "README.md").read_text()
+    section = readme.split("### `surg segment` and `surg eval segments`", 1)[1]
+    block = section.split("```sh", 1)[1].split("```", 1)[0]
+    commands = [shlex.split(c, comments=True) for c in block.replace("\\\n", " ").splitlines() if c.strip()]
+    assert len(commands) >= 6 and all(c[0] == "surg" for c in commands)
+    (tmp_path / "sample_data").symlink_to(sample_data)
+    (tmp_path / "out").mkdir()
+    for src, name in ((sample_data / "jigsaws", "demos"), (sample_data / "rlds" / "suture_sim" / "1.0.0", "rlds")):
+        t = ingest([src])
+        write_table(t.df, t.meta, tmp_path / "out" / f"{name}.parquet")
+    monkeypatch.chdir(tmp_path)
+    for cmd in commands:
+        r = runner.invoke(app, cmd[1:])
+        assert r.exit_code == 0, (cmd, r.stderr)
+        if "-o" in cmd:
+            assert read_table(cmd[cmd.index("-o") + 1], kind="segments").df.shape[0] > 0
