@@ -644,7 +644,7 @@ def demo_slices(demos_df: pd.DataFrame) -> list[tuple[str, int, int]]:
 
 def segment_demo(df_demo: pd.DataFrame, method: str, arms: Sequence[str] | None = None,
                  per_arm: bool = False, gripper: str | None = None,
-                 params: MotionParams | PhaseParams | dict | None = None) -> pd.DataFrame:
+                 params: Any = None) -> pd.DataFrame:
     """Segments of one demo by ``method`` (a plain function, safe to send to workers).
 
     See :func:`segment` for the parameters.
