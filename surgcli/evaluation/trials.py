@@ -580,6 +580,11 @@ def tracking(a: pd.DataFrame, b: pd.DataFrame, calibration: Sequence[float] | No
     trials_a = list(dict.fromkeys(a["trial"]))
     trials_b = list(dict.fromkeys(b["trial"]))
     single_b = len(trials_b) == 1 and trials_b[0] not in trials_a
+    if not single_b and not set(trials_a) & set(trials_b):
+        raise DataError(f"tracking: the trials of A ({', '.join(map(str, trials_a[:5]))}) match none of B's "
+                        f"({', '.join(map(str, trials_b[:5]))}); give both streams the same trial (or demo) ids")
+    if max_gap is not None and not max_gap > 0:
+        raise UsageError(f"--max-gap: expected a positive number of seconds, got {max_gap}")
     rows_out = []
     all_dt: list[NDArray[np.float64]] = []
     all_dr: list[NDArray[np.float64]] = []

@@ -286,6 +286,19 @@ def test_tracking_streams_that_do_not_overlap():
         tracking(a, b, calibration=calib)
 
 
+def test_tracking_trials_must_match():
+    a, b, calib, _ = _streams(2)
+    b = b.assign(trial=b["trial"].map({"0": "x", "1": "y"}))
+    with pytest.raises(DataError, match="match none of B's"):
+        tracking(a, b, calibration=calib)
+    # one stream B without matching ids applies to every trial of A
+    a1, b1, calib1, truth = _streams(1)
+    r = tracking(a1.assign(trial="run7"), b1.assign(trial="robot"), calibration=calib1)
+    assert r["trials"][0]["trial"] == "run7" and r["trials"][0]["n"] == truth["0"][4]
+    with pytest.raises(UsageError, match="--max-gap"):
+        tracking(a1, b1, max_gap=0.0)
+
+
 def test_pose_stream_from_objects_and_demonstrations(tmp_path: Path):
     from surgcli.schema import new_metadata, write_table
 
