@@ -26,7 +26,7 @@ def segment_cli(
     window: float | None = typer.Option(None, help="motion: before/after window for the change strength, s [1.25]."),
     velocity_scale: float | None = typer.Option(None, help="motion: velocity change counted as 1, m/s [0.02]."),
     jaw_scale: float | None = typer.Option(None, help="motion: jaw change counted as 1, rad [0.5]."),
-    threshold: float | None = typer.Option(None, help="motion: minimum change strength of a boundary [1.5]."),
+    threshold: float | None = typer.Option(None, help="motion: minimum change strength of a boundary [1.25]."),
     gripper_bonus: float | None = typer.Option(None, help="motion: strength added to gripper events [0.5]."),
     min_duration: float | None = typer.Option(None, help="motion: minimum segment length, s [2.5]."),
     jaw_closed: float | None = typer.Option(None, help="motion: gripper closed below this jaw angle, rad [-0.5]."),

@@ -136,3 +136,22 @@ def test_readme_tour_commands_run(runner, sample_data: Path, tmp_path: Path, mon
         assert r.exit_code == 0, (cmd, r.stderr)
         if "-o" in cmd:
             assert read_table(cmd[cmd.index("-o") + 1], kind="segments").df.shape[0] > 0
+
+
+def test_help_defaults_match_the_library():
+    """The defaults quoted in `surg segment --help` ([x]) are those of MotionParams / PhaseParams."""
+    import inspect
+    import re
+    from dataclasses import fields
+
+    from surgcli.commands.segment import segment_cli
+    from surgcli.segmentation import MotionParams, PhaseParams
+
+    defaults = {f.name: f.default for cls in (MotionParams, PhaseParams) for f in fields(cls)}
+    quoted = 0
+    for name, p in inspect.signature(segment_cli).parameters.items():
+        m = re.search(r"\[(-?[0-9.]+)\]\.?$", getattr(p.default, "help", "") or "")
+        if m:
+            assert float(m.group(1)) == defaults[name], name
+            quoted += 1
+    assert quoted >= 12
