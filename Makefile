@@ -24,6 +24,19 @@ demo: $(VENV)/.installed
 	$(SURG) ingest $(SAMPLE)/jigsaws -o $(OUT)/demos.parquet
 	$(SURG) info $(OUT)/demos.parquet
 	$(SURG) segment $(OUT)/demos.parquet --method annotations -o $(OUT)/segments.parquet
+	$(SURG) learn-dmp $(OUT)/demos.parquet $(OUT)/segments.parquet --arm psmr -o $(OUT)/library.json
+	$(SURG) rollout $(OUT)/library.json --action Suturing_B001/3 --goal 0.1224,0.0462,0.1381 --keep-speed \
+	    -o $(OUT)/g2_new_goal.parquet
+	$(SURG) rollout $(OUT)/library.json --sequence Suturing_B001/3,Suturing_B001/4,Suturing_B001/5 \
+	    -o $(OUT)/g2_g3_g6.parquet
+	$(SURG) learn-dmp $(OUT)/demos.parquet $(OUT)/segments.parquet --arm psmr \
+	    --objects $(SAMPLE)/dmp/objects.parquet --target G2=needle -o $(OUT)/needle_library.parquet
+	$(SURG) rollout $(OUT)/needle_library.parquet --action Suturing_B001/3 \
+	    --frame 0.135,0.06,0.1,0,0,0.43496553411123023,0.9004471023526769 -o $(OUT)/g2_moved_needle.parquet
+	$(SURG) export $(OUT)/library.json -o $(OUT)/library.parquet
+	$(SURG) export $(OUT)/library.parquet -o $(OUT)/library_back.json
+	cmp $(OUT)/library.json $(OUT)/library_back.json
+	$(SURG) info $(OUT)/library.parquet
 	$(SURG) segment $(OUT)/demos.parquet --method motion -o $(OUT)/motion.parquet
 	$(SURG) eval segments $(OUT)/motion.parquet $(OUT)/segments.parquet
 	$(SURG) segment $(SAMPLE)/segment/clamp.parquet --method phases --gripper state_3 -o $(OUT)/phases.parquet
