@@ -50,6 +50,15 @@ demo: $(VENV)/.installed
 	$(SURG) info $(OUT)/mcap.parquet
 	$(SURG) ingest $(SAMPLE)/rlds/suture_sim/1.0.0 -o $(OUT)/rlds.parquet
 	$(SURG) info $(OUT)/rlds.parquet
+	$(SURG) export $(OUT)/bag.parquet --format lerobot-v2.1 --fps 100 -o $(OUT)/lerobot-bag-v2.1
+	$(SURG) export $(OUT)/bag.parquet --format lerobot-v3.0 --fps 100 -o $(OUT)/lerobot-bag-v3.0
+	$(SURG) export $(OUT)/rlds.parquet --format lerobot-v2.1 -o $(OUT)/lerobot-rlds-v2.1
+	$(SURG) export $(OUT)/rlds.parquet --format lerobot-v3.0 -o $(OUT)/lerobot-rlds-v3.0
+	$(SURG) ingest $(SAMPLE)/lerobot/video --format stereo-video -o $(OUT)/lerobot-frames.parquet
+	$(SURG) export $(OUT)/demos.parquet --format lerobot-v2.1 --segments $(OUT)/segments.parquet \
+	    --frames $(OUT)/lerobot-frames.parquet -o $(OUT)/lerobot-jigsaws-v2.1
+	$(SURG) export $(OUT)/demos.parquet --format lerobot-v3.0 --segments $(OUT)/segments.parquet \
+	    --frames $(OUT)/lerobot-frames.parquet -o $(OUT)/lerobot-jigsaws-v3.0
 	$(SURG) score-cut $(SAMPLE)/score/cuts/cut_offset3.csv --center 0,0 --overlay $(OUT)/cut_overlay.png
 	$(SURG) eval repeatability $(SAMPLE)/score/trials.csv
 	$(SURG) eval insertion $(SAMPLE)/score/human.csv $(SAMPLE)/score/robot.csv

@@ -533,8 +533,12 @@ class FrameReader:
         self._pos: dict[str, int] = {}
 
     def _path(self, p: str) -> str:
+        """Absolute paths as they are; relative ones from the frames table's folder, else the current one."""
         q = Path(p)
-        return str(q if q.is_absolute() else self.base / q)
+        if q.is_absolute():
+            return str(q)
+        beside = self.base / q
+        return str(beside if beside.exists() or not q.exists() else q)
 
     def read(self, path: str, index: int | None, where: str) -> np.ndarray:
         import cv2

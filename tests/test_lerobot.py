@@ -718,3 +718,32 @@ def test_loads_with_lerobot(tmp_path: Path, version: str):
                                tbl.df.iloc[41][["psm1_x", "psm1_y", "psm1_z", "psm1_qx", "psm1_qy", "psm1_qz",
                                                 "psm1_qw", "psm1_jaw"]].to_numpy(np.float32))
     assert item["task"] == "task 1"
+
+
+# --- the embedded sample (make demo) ----------------------------------------------
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_sample_jigsaws_with_video(tmp_path: Path, sample_data: Path, version: str):
+    from surgcli.ingest import ingest
+    from surgcli.segmentation import segment
+
+    truth = json.loads((sample_data / "lerobot" / "GROUND_TRUTH.json").read_text())
+    demos = ingest([sample_data / "jigsaws"])
+    seg = Table(df=segment(demos.df, "annotations"), meta=new_metadata("segments"))
+    fr = ingest([sample_data / "lerobot" / "video"], format="stereo-video")
+    fp = tmp_path / "frames.parquet"
+    write_table(fr.df, fr.meta, fp)
+    export_lerobot(demos, tmp_path / "ds", version, segments=seg, frames=fp)
+    ds = read_lerobot(tmp_path / "ds")
+    demo_of = [e["demo"] for e in ds.info["surgcli"]["episodes"]]
+    assert demo_of == sorted(truth["trials"])
+    for e, demo in enumerate(demo_of):
+        i = truth["trials"][demo]["index"]
+        n = truth["trials"][demo]["frames"]
+        k = np.arange(n)
+        for key, blue in (("observation.images.left", 90), ("observation.images.right", 170)):
+            rgb = ds.read_frames(e, key).reshape(n, -1, 3).mean(axis=1)
+            # lossless source, H.264 (4:2:0, CRF 23) out: within 4 levels; a one-frame slip is 5 off
+            np.testing.assert_allclose(rgb[:, 0], (40 + 5 * k) % 200, atol=4)
+            np.testing.assert_allclose(rgb[:, 1], 60 + 40 * i, atol=4)
+            np.testing.assert_allclose(rgb[:, 2], blue, atol=4)
