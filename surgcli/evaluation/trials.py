@@ -189,9 +189,10 @@ def _rate(k: int, n: int, rho_low: float, rho_high: float, confidence: float, le
     rho = k / n
     lo, hi = wilson_interval(k, n, confidence)
     span = {decide(lo, rho_low, rho_high, level), decide(hi, rho_low, rho_high, level)}
+    decision = decide(rho, rho_low, rho_high, level)
     return {"attempts": n, "successes": k, "failures": n - k, "rho_pct": 100.0 * rho,
             "ci_low_pct": 100.0 * lo, "ci_high_pct": 100.0 * hi,
-            "decision": decide(rho, rho_low, rho_high, level), "decision_settled": len(span) == 1}
+            "decision": decision, "decision_text": DECISION_TEXT[decision], "decision_settled": len(span) == 1}
 
 
 def _check_bounds(rho_low: float, rho_high: float, confidence: float) -> None:
@@ -268,7 +269,7 @@ def repeatability(outcomes: Sequence[bool], failed_states: Sequence[str | None] 
         failures = sum(1 for f, good in zip(fs, ok, strict=True) if not good and f == s)
         if reached == 0:
             per_state.append({"state": s, "attempts": 0, "successes": 0, "failures": 0, "rho_pct": None,
-                              "ci_low_pct": None, "ci_high_pct": None, "decision": None,
+                              "ci_low_pct": None, "ci_high_pct": None, "decision": None, "decision_text": None,
                               "decision_settled": False})
             continue
         per_state.append({"state": s, **_rate(reached - failures, reached, rho_low, rho_high, confidence, "state")})
@@ -313,8 +314,8 @@ def repeatability_executions(states: Sequence[str], outcomes: Sequence[bool], rh
                                               confidence, "state")})
     out: dict[str, Any] = {"n_trials": len(ok), "successes": int(ok.sum()), "failures": int((~ok).sum()),
                            "rho_pct": None, "ci_low_pct": None, "ci_high_pct": None, "decision": None,
-                           "decision_settled": False, "states": per_state, "rho_low_pct": 100.0 * rho_low,
-                           "rho_high_pct": 100.0 * rho_high, "confidence": confidence}
+                           "decision_text": None, "decision_settled": False, "states": per_state,
+                           "rho_low_pct": 100.0 * rho_low, "rho_high_pct": 100.0 * rho_high, "confidence": confidence}
     widest = max(per_state, key=lambda r: r["ci_high_pct"] - r["ci_low_pct"])
     out["notes"] = [f"each row is one execution of one motion sequence; the widest {100 * confidence:g} % "
                     f"interval ({widest['state']}, {widest['attempts']} executions) spans "
