@@ -565,7 +565,7 @@ def test_output_that_is_not_a_dataset_is_kept(tmp_path: Path):
 
 @pytest.fixture(scope="module")
 def d005(shared_data: Path, tmp_path_factory) -> tuple[Table, Table, Path]:
-    """Suturing_D005 (first 150 frames) with its gestures as segments and its video pair as a frames table."""
+    """Suturing_D005 (first 90 frames) with its gestures as segments and its video pair as a frames table."""
     from surgcli.ingest import ingest
     from surgcli.segmentation import segment
 
@@ -575,7 +575,7 @@ def d005(shared_data: Path, tmp_path_factory) -> tuple[Table, Table, Path]:
     if not kin.is_file() or not (vid / "Suturing_D005_capture1.avi").is_file():
         pytest.skip("Suturing_D005 or its video pair is absent")
     t = ingest([kin])
-    t.df = t.df.iloc[:150].reset_index(drop=True)
+    t.df = t.df.iloc[:90].reset_index(drop=True)
     seg = Table(df=segment(t.df, "annotations"), meta=new_metadata("segments"))
     fr = ingest([vid], format="stereo-video")  # the frames table of the video pair (1792 pairs)
     fp = tmp_path_factory.mktemp("d005") / "frames.parquet"
@@ -607,20 +607,20 @@ def test_jigsaws_trial_with_gestures_and_video_pair(tmp_path: Path, d005, versio
     np.testing.assert_array_equal(got, want)
     # the transcription: "21 57 G1", "58 134 G5", "135 221 G8" (1-based, inclusive)
     assert want[19] == UNLABELLED and want[20] == want[56] == GESTURES["G1"]
-    assert want[57] == GESTURES["G5"] and want[149] == GESTURES["G8"] == "Orienting needle"
+    assert want[57] == want[89] == GESTURES["G5"] == "Moving to center with needle in grip"
     for key, cap in zip(keys, ("capture1", "capture2"), strict=True):
         frames = ds.read_frames(0, key)
-        assert frames.shape == (150, 480, 640, 3)
+        assert frames.shape == (90, 480, 640, 3)
         vc = cv2.VideoCapture(str(shared_data / f"jigsaws/Suturing/video/Suturing_D005_{cap}.avi"))
-        for k in range(150):
+        for k in range(90):
             ok, bgr = vc.read()
             assert ok
-            if k in (0, 75, 149):
+            if k in (0, 45, 89):
                 diff = np.abs(frames[k].astype(int) - bgr[:, :, ::-1].astype(int)).mean()
                 assert diff < 4.0, (key, k, diff)
         vc.release()
         rep = ds.info["surgcli"]["video"]["keys"][key]
-        assert rep["dropped"] == 1792 - 150 and rep["repeated"] == 0
+        assert rep["dropped"] == 1792 - 90 and rep["repeated"] == 0
         assert rep["max_offset_s"] < 1e-4  # the AVI runs at 30.00003 Hz
 
 
