@@ -988,7 +988,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                         raise DataError(f"{frames}: no frames for demo {demo!r} (every episode needs its video)")
                 writer.add(e, ep, fdemo)
             features = _features(state_cols, plan, extra_cols, seg_df is not None)
-            provenance = {
+            provenance: dict[str, Any] = {
                 "surgcli_version": __version__,
                 "schema_version": meta.get("schema_version"),
                 "source": {"table": str(src_name), **(meta.get("source") or {})},
