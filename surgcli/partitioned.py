@@ -49,6 +49,9 @@ INDEX_FILE = "_surgcli.json"
 PART_FILE = "part-0.parquet"
 DATASET_FORMAT = "surgcli-hive-1"
 COMPRESSION = "zstd"
+#: A Parquet file gets a row group once this many rows or bytes of whole demos are gathered.
+ROW_GROUP_ROWS = 131072
+ROW_GROUP_BYTES = 64 * 1024 * 1024
 
 
 def is_dataset_path(path: str | os.PathLike[str]) -> bool:
@@ -183,6 +186,9 @@ class TableWriter:
         self._pending: list[pa.Table] = []
         self._pending_demos: list[str] = []
         self._pending_info: dict[str, Any] = {}
+        self._buffer: list[pa.Table] = []
+        self._buffer_rows = 0
+        self._buffer_bytes = 0
         self._last_meta: dict[str, Any] | None = None
         self._closed = False
         self.rows = 0
@@ -246,14 +252,28 @@ class TableWriter:
         return pq.ParquetWriter(path, schema, compression=COMPRESSION, store_schema=False)
 
     def _write_file_part(self, part: pa.Table) -> None:
+        # Small parts are gathered into row groups of about ROW_GROUP_ROWS rows or
+        # ROW_GROUP_BYTES bytes, so memory stays bounded and the footer small.
+        self._buffer.append(part)
+        self._buffer_rows += part.num_rows
+        self._buffer_bytes += part.nbytes
+        if self._buffer_rows >= ROW_GROUP_ROWS or self._buffer_bytes >= ROW_GROUP_BYTES:
+            self._flush_file()
+
+    def _flush_file(self) -> None:
+        import pyarrow as pa
         import pyarrow.parquet as pq
 
+        if not self._buffer:
+            return
         assert self._file is not None
-        if self._schema is None:
-            self._schema = part.schema
-            self._writer = self._open_file_writer(self._schema, self._file)
-        wide = unify(self._schema, part.schema)
-        if not wide.equals(self._schema):
+        wide = self._schema
+        for t in self._buffer:
+            wide = t.schema if wide is None else unify(wide, t.schema)
+        assert wide is not None
+        if self._writer is None:
+            self._writer = self._open_file_writer(wide, self._file)
+        elif self._schema is not None and not wide.equals(self._schema):
             # Rewrite what was written so far with the wider schema, row group by row group.
             self._writer.close()
             old = self._file.with_name(self._file.name + ".old")
@@ -264,9 +284,11 @@ class TableWriter:
                 self._writer.write_table(conform(pf.read_row_group(i), wide))
             pf.close()
             old.unlink()
-            self._schema = wide
-        if part.num_rows:
-            self._writer.write_table(conform(part, self._schema))
+        self._schema = wide
+        table = pa.concat_tables([conform(t, wide) for t in self._buffer])
+        self._buffer, self._buffer_rows, self._buffer_bytes = [], 0, 0
+        if table.num_rows:
+            self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
 
     # dataset: one folder per demo or per chunk
     def _write_dataset_part(self, part: pa.Table, runs: list[tuple[str, int, int]],
@@ -336,6 +358,7 @@ class TableWriter:
             if self.dataset:
                 self._close_dataset(meta)
             else:
+                self._flush_file()
                 if self._writer is None:
                     raise DataError("no rows to write (the table is empty)")
                 self._writer.add_key_value_metadata({META_KEY.decode(): _meta_json(meta).decode()})
@@ -582,7 +605,8 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
     """Yield ``(demo, rows)`` one demo at a time from a Parquet file or dataset.
 
     Memory is bounded by one partition (dataset) or one row group (file) plus
-    one demo: a file written by :class:`TableWriter` has a row group per part.
+    one demo: a file written by :class:`TableWriter` has row groups of whole demos
+    of about :data:`ROW_GROUP_ROWS` rows.
 
     Parameters
     ----------

@@ -111,13 +111,15 @@ def test_foreign_hive_dataset_without_index_is_read(tmp_path):
     assert len(t.df) == len(df)
 
 
-@pytest.mark.parametrize("target", ["file", "dataset"])
-def test_writer_widens_the_schema_when_a_later_part_brings_columns(tmp_path, target):
+@pytest.mark.parametrize("target", ["file", "file-small-row-groups", "dataset"])
+def test_writer_widens_the_schema_when_a_later_part_brings_columns(tmp_path, target, monkeypatch):
+    if target == "file-small-row-groups":  # every part is flushed: the file is rewritten when columns appear
+        monkeypatch.setattr(partitioned, "ROW_GROUP_ROWS", 1)
     df, meta = demos_frame()
     parts = [df[df.demo == d].drop(columns=["gesture"]) if i < 2 else df[df.demo == d]
              for i, (d, _) in enumerate(DEMOS)]
     parts[3] = parts[3].assign(reward=1.5)
-    out = tmp_path / "w.parquet" if target == "file" else f"{tmp_path}/w/"
+    out = tmp_path / "w.parquet" if target.startswith("file") else f"{tmp_path}/w/"
     with partitioned.TableWriter(out) as w:
         for p in parts:
             w.write(schema.to_arrow(p, meta))
@@ -162,7 +164,7 @@ def test_existing_dataset_is_replaced(tmp_path):
 def test_iter_demos_yields_each_demo_once_in_order(tmp_path, target):
     df, meta = demos_frame()
     out = tmp_path / "s.parquet" if target == "file" else f"{tmp_path}/s/"
-    with partitioned.TableWriter(out) as w:  # a row group per part; demo "001" split over two parts
+    with partitioned.TableWriter(out) as w:
         for d, _ in DEMOS:
             w.write(schema.to_arrow(df[df.demo == d], meta))
         w.close(meta)
@@ -172,6 +174,17 @@ def test_iter_demos_yields_each_demo_once_in_order(tmp_path, target):
         assert_same_values(rows, df[df.demo == d])
     only = list(partitioned.iter_demos(out, columns=["t"]))
     assert list(only[0][1].columns) == ["demo", "t"]
+
+
+def test_file_row_groups_hold_whole_demos_and_are_gathered(tmp_path, monkeypatch):
+    df, meta = demos_frame()
+    monkeypatch.setattr(partitioned, "ROW_GROUP_ROWS", 5)
+    with partitioned.TableWriter(tmp_path / "g.parquet") as w:
+        for d, _ in DEMOS:  # 3, 2, 4, 1 rows: groups close at >= 5 rows
+            w.write(schema.to_arrow(df[df.demo == d], meta))
+        w.close(meta)
+    md = pq.ParquetFile(tmp_path / "g.parquet").metadata
+    assert [md.row_group(i).num_rows for i in range(md.num_row_groups)] == [5, 5]
 
 
 def test_iter_demos_joins_a_demo_split_over_row_groups(tmp_path):

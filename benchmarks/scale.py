@@ -1,0 +1,298 @@
+"""Scale: ingest and learn-dmp at 1 and 2 jobs and on a 2-worker Dask cluster; peak memory of ingest.
+
+Run: ``python benchmarks/scale.py [--demos 2000] [--rlds-gb 2.0] [--no-dask] [--no-baseline] [--keep DIR]``.
+
+1. Makes a synthetic JIGSAWS-layout dataset of ``--demos`` trials (kinematics
+   with smooth tool-tip motion and rotations, transcriptions), then times
+   ``ingest`` (streamed, to a Parquet file) and ``learn-dmp`` (one DMP action
+   per gesture segment and arm) in this process with ``jobs=1``, ``jobs=2``
+   and on a ``dask.distributed.LocalCluster`` of 2 single-threaded worker
+   processes on loopback, and checks that every output equals the ``jobs=1``
+   one.
+2. Makes a synthetic RLDS (TFDS) dataset of at least ``--rlds-gb`` GB (shards
+   of episodes with JPEG frames) and measures the peak RSS of ``surg ingest``
+   in a child process, with the frames skipped and with them embedded in the
+   table (``--images embed``: the output is as large as the input), next to
+   the in-memory path (``ingest()`` then ``write_table``) for the embedded case.
+
+Prints wall times, speed-ups and peak RSS; asserts nothing but the equalities.
+The machine has 2 cores: 2 jobs can at best halve the time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+RATE = 30.0
+GESTURES = ["G1", "G2", "G3", "G4", "G5", "G6", "G8", "G11"]
+
+
+# --- synthetic JIGSAWS ----------------------------------------------------------------
+
+def _trajectory(rng: np.random.Generator, n: int) -> tuple[np.ndarray, list[tuple[int, int, str]]]:
+    """76 JIGSAWS columns for ``n`` frames, and its gesture segments (1-based inclusive, as in the release)."""
+    t = np.arange(n) / RATE
+    k = int(rng.integers(3, 7))
+    even = np.linspace(3, n - 2, k + 1)
+    jitter = rng.uniform(-0.25, 0.25, size=k + 1) * (even[1] - even[0])
+    jitter[[0, -1]] = 0
+    bounds = np.round(even + jitter).astype(int)  # segments of at least half the mean length
+    segs = [(int(bounds[i]) + 1, int(bounds[i + 1]), str(rng.choice(GESTURES))) for i in range(k)]
+    cols = []
+    for arm in range(4):
+        f = rng.uniform(0.1, 0.4, size=3)
+        ph = rng.uniform(0, 2 * np.pi, size=3)
+        amp = rng.uniform(0.005, 0.03, size=3)
+        pos = 0.05 * arm + amp * np.sin(2 * np.pi * f * t[:, None] + ph)
+        vel = amp * 2 * np.pi * f * np.cos(2 * np.pi * f * t[:, None] + ph)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        ang = 0.4 * np.sin(2 * np.pi * 0.2 * t + arm)
+        kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        rot = np.eye(3) + np.sin(ang)[:, None, None] * kx + (1 - np.cos(ang))[:, None, None] * (kx @ kx)
+        w = axis * (0.4 * 2 * np.pi * 0.2 * np.cos(2 * np.pi * 0.2 * t + arm))[:, None]
+        grip = 0.3 * np.sin(2 * np.pi * 0.5 * t + arm)
+        cols.append(np.column_stack([pos, rot.reshape(n, 9), vel, w, grip]))
+    return np.hstack(cols), segs
+
+
+def make_jigsaws(root: Path, demos: int, templates: int = 64, seed: int = 7) -> int:
+    """``demos`` trials in ``root/Suturing`` (each one of ``templates`` distinct motions); returns bytes."""
+    rng = np.random.default_rng(seed)
+    kin = root / "Suturing" / "kinematics" / "AllGestures"
+    tr = root / "Suturing" / "transcriptions"
+    kin.mkdir(parents=True)
+    tr.mkdir(parents=True)
+    texts = []
+    for _ in range(templates):
+        data, segs = _trajectory(rng, int(rng.integers(60, 150)))
+        body = "\n".join("".join(f"{v:15.8f}" for v in row) for row in data) + "\n"
+        texts.append((body.encode(), "".join(f"{s} {e} {g} \r\n" for s, e, g in segs).encode()))
+    total = 0
+    for i in range(demos):
+        name = f"Suturing_{chr(65 + i // 1000 % 26)}{i % 1000:03d}" if demos <= 26000 else f"Suturing_{i:06d}"
+        k, g = texts[i % templates]
+        (kin / f"{name}.txt").write_bytes(k)
+        (tr / f"{name}.txt").write_bytes(g)
+        total += len(k) + len(g)
+    (root / "Suturing" / "meta_file_Suturing.txt").write_text("")
+    return total
+
+
+# --- synthetic RLDS -------------------------------------------------------------------
+
+def make_rlds(root: Path, gigabytes: float, episodes_per_shard: int = 24, steps: int = 100) -> tuple[int, int]:
+    """A TFDS dataset of at least ``gigabytes`` GB: copies of one shard of JPEG-frame episodes."""
+    import cv2
+
+    from surgcli.formats import rlds
+
+    rng = np.random.default_rng(11)
+    eps = []
+    for e in range(episodes_per_shard):
+        a = rng.normal(size=(steps, 4)).astype(np.float32)
+        s = np.cumsum(a, axis=0).astype(np.float32)
+        frames = []
+        for _ in range(steps):
+            img = rng.integers(0, 256, size=(96, 96, 3), dtype=np.uint8)
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+            frames.append(buf.tobytes())
+        eps.append({"steps": {"observation": {"state": s, "image": frames}, "action": a,
+                              "language_instruction": [f"suture {e}"] * steps,
+                              "is_first": np.arange(steps) == 0, "is_last": np.arange(steps) == steps - 1},
+                    "episode_metadata": {"episode_id": e}})
+    one = root.parent / "one-shard"
+    rlds.write_dataset(one, "synth", {"train": eps}, shards=1, image_shape=(96, 96, 3))
+    shard = next(one.glob("*.tfrecord-*"))
+    size = shard.stat().st_size
+    k = int(np.ceil(gigabytes * 1e9 / size))
+    root.mkdir(parents=True)
+    for s in range(k):
+        shutil.copyfile(shard, root / f"synth-train.tfrecord-{s:05d}-of-{k:05d}")
+    shutil.copyfile(one / "features.json", root / "features.json")
+    info = json.loads((one / "dataset_info.json").read_text())
+    info["splits"][0]["shardLengths"] = [str(episodes_per_shard)] * k
+    info["splits"][0]["numBytes"] = str(size * k)
+    (root / "dataset_info.json").write_text(json.dumps(info, indent=2))
+    shutil.rmtree(one)
+    return size * k, k * episodes_per_shard
+
+
+def peak_rss_mb(code: str) -> tuple[float, float]:
+    """Run ``code`` in a fresh Python; return (its peak RSS in MB, wall seconds).
+
+    The peak is the child's own ``VmHWM`` (reset by ``exec``, unlike
+    ``ru_maxrss``, which would count this process's pages copied by ``fork``).
+    """
+    code += "\n    print([l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1])"
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                       text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"child failed ({r.returncode}): {r.stderr.strip().splitlines()[-1:]}")
+    return int(r.stdout.split()[-1]) / 1024.0, wall
+
+
+# --- timing ---------------------------------------------------------------------------
+
+def timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _slices(path: Path, n: int = 8192):
+    """The rows of a Parquet file as tables of exactly ``n`` rows (the last shorter), streamed."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    buf: list = []
+    have = 0
+    for batch in pq.ParquetFile(path).iter_batches(batch_size=n):
+        buf.append(batch)
+        have += batch.num_rows
+        while have >= n:
+            t = pa.Table.from_batches(buf)
+            yield t.slice(0, n)
+            rest = t.slice(n)
+            buf, have = rest.to_batches(), rest.num_rows
+    if have:
+        yield pa.Table.from_batches(buf)
+
+
+def same_parquet(a: Path, b: Path) -> bool:
+    """Same metadata and the same rows, compared a slice at a time (bounded memory)."""
+    import itertools
+
+    from surgcli.partitioned import read_meta
+
+    if read_meta(a) != read_meta(b):
+        return False
+    for x, y in itertools.zip_longest(_slices(a), _slices(b)):
+        if x is None or y is None or not x.equals(y):
+            return False
+    return True
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--demos", type=int, default=2000)
+    ap.add_argument("--rlds-gb", type=float, default=2.0)
+    ap.add_argument("--no-dask", action="store_true", help="skip the LocalCluster runs")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the in-memory RLDS ingest")
+    ap.add_argument("--keep", type=Path, help="work in this folder and keep it")
+    args = ap.parse_args()
+
+    import logging
+
+    from surgcli import schema
+    from surgcli.dmp import learn_dmp
+    from surgcli.ingest import ingest_to
+    from surgcli.segmentation import segment
+
+    logging.getLogger("surgcli").setLevel(logging.WARNING)  # 2 notes per demo otherwise
+    work = args.keep or Path(tempfile.mkdtemp(prefix="surg-scale-"))
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        src = work / "jigsaws"
+        if src.exists():
+            shutil.rmtree(src)
+        t = timed(lambda: make_jigsaws(src, args.demos))
+        size = sum(p.stat().st_size for p in src.rglob("*.txt"))
+        print(f"synthetic JIGSAWS: {args.demos} demos, {size / 1e6:.0f} MB of text (made in {t:.1f} s)")
+
+        cluster = None
+        if not args.no_dask:
+            try:
+                from distributed import LocalCluster
+
+                cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+            except ImportError:
+                print("dask.distributed is not installed (pip install 'surgcli[dask]'): no cluster runs")
+        runs: list[tuple[str, dict]] = [("1 job", {"jobs": 1}), ("2 jobs", {"jobs": 2})]
+        if cluster is not None:
+            runs.append(("Dask 2 workers", {"scheduler": cluster.scheduler_address}))
+
+        rows = []
+        base = work / "demos-1.parquet"
+        for label, kw in runs:
+            out = work / f"demos-{label.split()[0]}.parquet"
+            sec = timed(lambda kw=kw, out=out: ingest_to([src], out, **kw))
+            rows.append(("ingest", label, sec, "yes" if out == base or same_parquet(base, out) else "NO"))
+        demos = schema.read_table(base)
+        n_rows = len(demos.df)
+        segs = segment(demos.df, "annotations")
+        seg_path = work / "segments.parquet"
+        schema.write_table(segs, schema.new_metadata("segments"), seg_path)
+        del demos
+        lib1 = work / "lib-1.json"
+        for label, kw in runs:
+            out = work / f"lib-{label.split()[0]}.json"
+            sec = timed(lambda kw=kw, out=out: learn_dmp(base, seg_path, out, **kw))
+            rows.append(("learn-dmp", label, sec, "yes" if out.read_bytes() == lib1.read_bytes() else "NO"))
+        if cluster is not None:
+            cluster.close()
+        n_actions = len(json.loads(lib1.read_text())["actions"])
+        print(f"  ingest: {n_rows} rows; learn-dmp: {len(segs)} segments x 4 arms = {n_actions} actions")
+        print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9}  same output as 1 job")
+        first = {}
+        for cmd, label, sec, same in rows:
+            first.setdefault(cmd, sec)
+            print(f"{cmd:<10} {label:<16} {sec:8.2f} {first[cmd] / sec:8.2f}x  {same}")
+
+        # --- bounded memory on a large RLDS dataset -------------------------------------
+        rl = work / "rlds" / "synth" / "1.0.0"
+        if rl.parent.exists():
+            shutil.rmtree(rl.parent)
+        t = timed(lambda: make_rlds(rl, args.rlds_gb))
+        nbytes = sum(p.stat().st_size for p in rl.iterdir())
+        shards = len(list(rl.glob("*.tfrecord-*")))
+        print(f"\nsynthetic RLDS: {nbytes / 1e9:.2f} GB in {shards} shards of 24 episodes x 100 steps "
+              f"(96x96 JPEG frames), made in {t:.1f} s")
+        print(f"{'ingest of the RLDS dataset':<52} {'peak RSS MB':>11} {'wall s':>8}  output")
+        cases = [
+            ("streamed, frames skipped (default)", f"ingest_to([{str(rl)!r}], {str(work / 'r-skip.parquet')!r})",
+             work / "r-skip.parquet"),
+            ("streamed, frames embedded (--images embed)",
+             f"ingest_to([{str(rl)!r}], {str(work / 'r-embed.parquet')!r}, options=ReadOptions(extra={{'images': "
+             f"'embed'}}))", work / "r-embed.parquet"),
+        ]
+        if not args.no_baseline:
+            cases.append(("in memory: ingest() then write_table, embedded",
+                          f"t = ingest([{str(rl)!r}], options=ReadOptions(extra={{'images': 'embed'}})); "
+                          f"write_table(t.df, t.meta, {str(work / 'r-mem.parquet')!r})", work / "r-mem.parquet"))
+        head = ("import logging; logging.getLogger('surgcli').setLevel(logging.WARNING)\n"
+                "from surgcli.formats.base import ReadOptions\nfrom surgcli.ingest import ingest, ingest_to\n"
+                "from surgcli.schema import write_table\nif __name__ == '__main__':\n    ")
+        for label, code, out in cases:
+            rss, wall = peak_rss_mb(head + code)
+            note = " (target < 500 MB)" if label.startswith("streamed") else ""
+            print(f"{label:<52} {rss:11.0f} {wall:8.1f}  {out.stat().st_size / 1e9:.2f} GB{note}")
+            if out.name != "r-skip.parquet":
+                if out.name == "r-embed.parquet":
+                    continue
+                print(f"{'':<52} same table as streamed 1 job: "
+                      f"{'yes' if same_parquet(work / 'r-embed.parquet', out) else 'NO'}")
+            if out.name not in ("r-embed.parquet",):
+                out.unlink()
+    finally:
+        if args.keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
