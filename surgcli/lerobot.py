@@ -622,15 +622,16 @@ class VideoWriter:
         self.container.close()
 
 
-def video_packet_times(path: Path) -> np.ndarray:
-    """Presentation times (s, sorted) of the packets of the first video stream of ``path``."""
+def video_packet_times(path: Path) -> tuple[np.ndarray, int, int]:
+    """Presentation times (s, sorted) of the packets of the first video stream of ``path``, and its width, height."""
     import av
 
     with av.open(str(path)) as c:
         v: Any = c.streams.video[0]
         tb = float(v.time_base)
         pts = [p.pts for p in c.demux(v) if p.pts is not None and p.size]
-    return np.sort(np.asarray(pts, dtype=float) * tb)
+        size = (int(v.codec_context.width), int(v.codec_context.height))
+    return np.sort(np.asarray(pts, dtype=float) * tb), size[0], size[1]
 
 
 def _video_info(width: int, height: int, fps: float, codec: str) -> dict[str, Any]:
@@ -1250,8 +1251,10 @@ class _Writer:
 
         for vp in self.video_plans:
             h, w = self._vshape[vp.key]
+            h, w = h + h % 2, w + w % 2  # the encoded size (4:2:0 needs even sizes)
             features[vp.key] = {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
                                 "info": _video_info(w, h, self.fps, self.codec)}
+            self._vreport[vp.key]["source_size"] = list(self._vshape[vp.key])
         if self._pq is not None:
             self._pq.close()
             self._pq = None
@@ -1700,7 +1703,10 @@ def _check_video(ds: LeRobotData, key: str) -> None:
     for p, eps in by_path.items():
         if not p.is_file():
             raise DataError(f"{p}: missing (video {key!r} of episode {eps[0]})")
-        times = video_packet_times(p)
+        times, width, height = video_packet_times(p)
+        shape = list(ds.info["features"][key]["shape"])
+        if shape[:2] != [height, width]:
+            raise DataError(f"{p}: video is {width}x{height}, features[{key!r}] says shape {shape}")
         expect = 0.0
         for e in eps:
             a, b = ds.video_window(e, key)

@@ -333,6 +333,22 @@ def test_fps_equal_to_a_regular_rate_keeps_the_samples(tmp_path: Path):
     assert all("resampled_from" not in e for e in ds.info["surgcli"]["episodes"])
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.001, 0.05), min_size=2, max_size=40), st.floats(-2, 2), st.floats(-3, 3),
+       st.floats(5, 200))
+def test_resampling_reproduces_linear_motion_and_constant_rate_rotation(gaps, a, w, fps):
+    t = np.concatenate([[0.0], np.cumsum(gaps)])
+    q = _quat_z(w * t)
+    vals = {"p_x": 1.0 + a * t, **{f"p_{c}": q[:, i] for i, c in enumerate(("qx", "qy", "qz", "qw"))}}
+    grid = lerobot._regular_grid(t, fps)
+    assert grid[-1] <= t[-1] + 1e-9 and t[-1] - grid[-1] < 1 / fps + 1e-9
+    out = lerobot.resample_columns(t, vals, grid)
+    np.testing.assert_allclose(out["p_x"], 1.0 + a * grid, atol=1e-9)
+    got = np.column_stack([out[f"p_{c}"] for c in ("qx", "qy", "qz", "qw")])
+    want = _quat_z(w * grid)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", got, want)), 1.0, atol=1e-9)
+
+
 def test_resample_columns_slerp_and_linear():
     t = np.array([0.0, 1.0, 3.0])
     q = _quat_z(np.array([0.0, 0.5, 1.5]))
@@ -747,3 +763,16 @@ def test_sample_jigsaws_with_video(tmp_path: Path, sample_data: Path, version: s
             np.testing.assert_allclose(rgb[:, 0], (40 + 5 * k) % 200, atol=4)
             np.testing.assert_allclose(rgb[:, 1], 60 + 40 * i, atol=4)
             np.testing.assert_allclose(rgb[:, 2], blue, atol=4)
+
+
+def test_odd_frame_sizes_are_padded_and_recorded(tmp_path: Path):
+    tbl = synthetic(lengths=(5,))
+    fp = _image_frames(tmp_path, tbl, size=(47, 63))
+    export_lerobot(tbl, tmp_path / "v", "3.0", frames=fp)
+    ds = read_lerobot(tmp_path / "v")
+    assert ds.info["features"]["observation.images.left"]["shape"] == [48, 64, 3]
+    assert ds.info["surgcli"]["video"]["keys"]["observation.images.left"]["source_size"] == [47, 63]
+    assert ds.info["surgcli"]["video"]["padded_to_even_size"] is True
+    frames = ds.read_frames(0, "observation.images.left")
+    assert frames.shape == (5, 48, 64, 3)
+    np.testing.assert_allclose(frames[:, 47, :, 1].mean(), 90, atol=3)  # the padded row repeats the edge
