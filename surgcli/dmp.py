@@ -599,26 +599,26 @@ def _rot_rk4_one(y0: list[float], f: list[list[float]], hr: float, sub: int, k_s
     """
     sqrt, tan, pi = math.sqrt, math.tan, math.pi
 
-    def rhs(ex: float, ey: float, ez: float, wx: float, wy: float, wz: float,
-            fv: list[float]) -> tuple[float, float, float, float, float, float]:
+    def rhs(yv: list[float], fv: list[float]) -> list[float]:
+        ex, ey, ez, wx, wy, wz = yv
         th2 = ex * ex + ey * ey + ez * ez + 1e-60
         half = 0.5 * sqrt(th2)
         c = (1.0 - half / tan(half)) / th2
         dot = ex * wx + ey * wy + ez * wz
-        return (c * (wx * th2 - ex * dot) - wx - 0.5 * (ey * wz - ez * wy),
+        return [c * (wx * th2 - ex * dot) - wx - 0.5 * (ey * wz - ez * wy),
                 c * (wy * th2 - ey * dot) - wy - 0.5 * (ez * wx - ex * wz),
                 c * (wz * th2 - ez * dot) - wz - 0.5 * (ex * wy - ey * wx),
-                ab * ex - al * wx + fv[0], ab * ey - al * wy + fv[1], ab * ez - al * wz + fv[2])
+                ab * ex - al * wx + fv[0], ab * ey - al * wy + fv[1], ab * ez - al * wz + fv[2]]
 
     hh, h6 = 0.5 * hr, hr / 6.0
     y = list(y0)
     out = [list(y)]
     for k in range(k_steps * sub):
         fa, fm, fb = f[2 * k], f[2 * k + 1], f[2 * k + 2]
-        a = rhs(*y, fa)
-        b = rhs(*[y[i] + hh * a[i] for i in range(6)], fm)
-        c = rhs(*[y[i] + hh * b[i] for i in range(6)], fm)
-        d = rhs(*[y[i] + hr * c[i] for i in range(6)], fb)
+        a = rhs(y, fa)
+        b = rhs([y[i] + hh * a[i] for i in range(6)], fm)
+        c = rhs([y[i] + hh * b[i] for i in range(6)], fm)
+        d = rhs([y[i] + hr * c[i] for i in range(6)], fb)
         y = [y[i] + h6 * (a[i] + d[i] + 2.0 * (b[i] + c[i])) for i in range(6)]
         th2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
         if th2 > pi * pi:
@@ -861,6 +861,10 @@ def _fit_group(group: tuple[FloatArray, FloatArray, FloatArray], n_basis: int
     return fit, perr, oerr, gerr
 
 
+def _or_zeros(a: FloatArray | None, n: int) -> FloatArray:
+    return np.zeros(n) if a is None else a
+
+
 def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = None,
                 labels: Sequence[str] | None = None, n_basis: int = N_BASIS,
                 objects: pd.DataFrame | None = None,
@@ -909,10 +913,11 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
     if tg and objects is None:
         raise UsageError("--target needs --objects OBJECTS.parquet (the tracked object poses)")
     if objects is not None and not tg:
-        names = sorted(map(str, objects["object"].unique()))
-        if len(names) != 1:
-            raise UsageError(f"--objects: give --target LABEL=OBJECT; the table has objects {', '.join(names)}")
-        tg = {"*": names[0]}
+        object_names = sorted(map(str, objects["object"].unique()))
+        if len(object_names) != 1:
+            raise UsageError(f"--objects: give --target LABEL=OBJECT; the table has objects "
+                             f"{', '.join(object_names)}")
+        tg = {"*": object_names[0]}
     segs = _segments_of(demos, segments, arm, labels, objects, tg, source)
     resampled = 0
     prepared = []
@@ -934,7 +939,7 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
 
     groups = list(by_len.items())
     inputs = [(np.stack([prepared[i][0] for i in idx]), np.stack([prepared[i][1] for i in idx]),
-               np.stack([prepared[i][2] if prepared[i][2] is not None else np.zeros(n) for i in idx]))
+               np.stack([_or_zeros(prepared[i][2], n) for i in idx]))
               for n, idx in groups]
     names = {id(x): f"segments of {n} samples ({segs[idx[0]].name} …)"
              for (n, idx), x in zip(groups, inputs, strict=True)}
@@ -1116,8 +1121,8 @@ def _run(plan: _Plan, gains: Gains) -> dict[str, FloatArray]:
     vel = quat_rotate(qf, r.dlin[0, :, :3]) / plan.tau
     omega = quat_rotate(qf, r.eta[0]) / plan.tau
     t = np.arange(plan.steps + 1) * (plan.tau / plan.steps)
-    return {"t": t, "pos": pos, "quat": quat, "vel": vel, "omega": omega,
-            "jaw": r.lin[0, :, 3] if plan.action.weights_gripper is not None else np.full(len(t), np.nan)}
+    jaw: FloatArray = r.lin[0, :, 3] if plan.action.weights_gripper is not None else np.full(len(t), np.nan)
+    return {"t": t.astype(float), "pos": pos, "quat": quat, "vel": vel, "omega": omega, "jaw": jaw}
 
 
 def _default_dt(action: ActionDescriptor) -> float:

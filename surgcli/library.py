@@ -429,8 +429,8 @@ def summarize(lib: Library) -> dict[str, Any]:
     for a in acts:
         labels[a.label] = labels.get(a.label, 0) + 1
         arms[a.arm] = arms.get(a.arm, 0) + 1
-    p95 = [a.fit.get("position_p95_m") for a in acts if a.fit.get("position_p95_m") is not None]
-    om = [a.fit.get("orientation_max_rad") for a in acts if a.fit.get("orientation_max_rad") is not None]
+    p95 = [float(a.fit["position_p95_m"]) for a in acts if a.fit.get("position_p95_m") is not None]
+    om = [float(a.fit["orientation_max_rad"]) for a in acts if a.fit.get("orientation_max_rad") is not None]
     out: dict[str, Any] = {
         "kind": "action-library",
         "schema_version": SCHEMA_VERSION,
