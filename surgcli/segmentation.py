@@ -672,7 +672,9 @@ def segment_demo(df_demo: pd.DataFrame, method: str, arms: Sequence[str] | None 
 
 
 def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = None, per_arm: bool = False,
-            gripper: str | None = None, on_demo: Any = None, **params: Any) -> pd.DataFrame:
+            gripper: str | None = None, on_demo: Any = None, jobs: int = 1, scheduler: str | None = None,
+            keep_going: bool = False, on_progress: Any = None, failures: list[Any] | None = None,
+            **params: Any) -> pd.DataFrame:
     """Segment every demo of a demonstrations table.
 
     Parameters
@@ -691,6 +693,10 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
         Phases: the gripper column (``state_3``, ``psm1_jaw`` …).
     on_demo : callable, optional
         Wraps the iterator over ``(demo, start, stop)`` (progress bars).
+    jobs, scheduler, keep_going, on_progress, failures : optional
+        Segment the demos in ``jobs`` processes or on a Dask scheduler
+        (:func:`surgcli.parallel.map_items`); the table is the same. With
+        ``keep_going`` a demo that fails is skipped and appended to ``failures``.
     **params
         :class:`MotionParams` or :class:`PhaseParams` fields.
 
@@ -731,8 +737,23 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
         raise UsageError(f"--gripper {gripper}: no such column; found "
                          f"{', '.join(c for c in demos_df.columns if c.startswith('state_') or c.endswith('_jaw'))}")
     slices = demo_slices(demos_df)
-    it = on_demo(slices) if on_demo else slices
-    parts = [segment_demo(demos_df.iloc[a:b], method, arms, per_arm, gripper, p) for _, a, b in it]
+    from surgcli.parallel import resolve_jobs, resolve_scheduler
+
+    if resolve_jobs(jobs) == 1 and resolve_scheduler(scheduler) is None and not keep_going and failures is None:
+        it = on_demo(slices) if on_demo else slices
+        parts = [segment_demo(demos_df.iloc[a:b], method, arms, per_arm, gripper, p) for _, a, b in it]
+    else:
+        import functools
+
+        from surgcli.parallel import map_items
+
+        res = map_items(functools.partial(segment_demo, method=method, arms=arms, per_arm=per_arm,
+                                          gripper=gripper, params=p),
+                        [demos_df.iloc[a:b] for _, a, b in slices], jobs=jobs, scheduler=scheduler,
+                        keep_going=keep_going, describe=_demo_of, on_progress=on_progress)
+        if failures is not None:
+            failures.extend(res.failures)
+        parts = list(res)
     parts = [x for x in parts if len(x)]
     if not parts:
         cols = ["demo", "index", "label", "start", "stop", "t_start", "t_stop", "method"]

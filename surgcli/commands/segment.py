@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from surgcli.commands._common import check_binary_stdout, fail, handle_errors, track
+from surgcli.commands._scale import jobs_option, keep_going_option, progress, scheduler_option
 
 #: Option name → (parameter, method it belongs to).
 _MOTION = ("smoothing", "window", "velocity_scale", "jaw_scale", "threshold", "gripper_bonus",
@@ -37,6 +38,9 @@ def segment_cli(
     hold_frames: int | None = typer.Option(None, help="phases: K frames closure/opening must hold [3]."),
     invert: bool | None = typer.Option(None, "--invert/--no-invert",
                                        help="phases: the gripper signal grows as it closes."),
+    jobs: int = jobs_option("demos"),
+    keep_going: bool = keep_going_option("demos"),
+    scheduler: str | None = scheduler_option(),
 ) -> None:
     """Split demonstrations into segments: annotated gestures, motion sequences or skill phases."""
     from surgcli.schema import read_table, write_table
@@ -57,8 +61,12 @@ def segment_cli(
         raise fail(f"--gripper applies to --method phases, not --method {method}", 2)
     check_binary_stdout(output)
     table = read_table(demos, kind="demonstrations")
-    segs = segment(table.df, method, arms=arm or None, per_arm=per_arm, gripper=gripper,
-                   on_demo=lambda items: track(items, total=len(items), description="segment"), **given)
+    failures: list = []
+    with progress("segment") as on_progress:
+        segs = segment(table.df, method, arms=arm or None, per_arm=per_arm, gripper=gripper,
+                       on_demo=lambda items: track(items, total=len(items), description="segment"),
+                       jobs=jobs, scheduler=scheduler, keep_going=keep_going, on_progress=on_progress,
+                       failures=failures if keep_going else None, **given)
     meta = {
         "kind": "segments",
         "source": {"demonstrations": demos, "method": method, "arms": arm or None, "gripper": gripper,
@@ -67,3 +75,7 @@ def segment_cli(
         "demos": {d: table.meta.get("demos", {}).get(d, {}) for d in segs["demo"].unique()},
     }
     write_table(segs, meta, output)
+    if failures:
+        from surgcli.parallel import check_failures
+
+        check_failures(failures, int(table.df["demo"].nunique()), "demos")

@@ -234,3 +234,40 @@ def test_learn_dmp_on_a_local_dask_cluster_equals_local(runner, jigsaws_jobs1, j
     run_ok(runner, [*base, "-o", tmp_path / "l1.json"])
     run_ok(runner, [*base, "-o", tmp_path / "ld.json", "--scheduler", cluster])
     assert (tmp_path / "l1.json").read_bytes() == (tmp_path / "ld.json").read_bytes()
+
+
+# --- segment ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("method", [["--method", "motion"], ["--method", "annotations"]])
+def test_segment_jobs_2_equals_jobs_1(runner, jigsaws_jobs1, tmp_path, method):
+    run_ok(runner, ["segment", jigsaws_jobs1, *method, "-o", tmp_path / "s1.parquet"])
+    run_ok(runner, ["segment", jigsaws_jobs1, *method, "-o", tmp_path / "s2.parquet", "-j", "2"])
+    same_table(tmp_path / "s1.parquet", tmp_path / "s2.parquet")
+    got = set(schema.read_table(tmp_path / "s2.parquet").df["demo"])
+    # annotations: the two trials without a transcription have no segments
+    assert got == (set(JIGSAWS_DEMOS) if "motion" in method else set(JIGSAWS_DEMOS) - {"Knot_Tying_I004",
+                                                                                         "Suturing_H002"})
+
+
+def test_segment_keep_going_skips_a_demo_without_gripper_values(runner, jigsaws_jobs1, tmp_path):
+    t = schema.read_table(jigsaws_jobs1)
+    df = t.df.copy()
+    df.loc[df["demo"] == "Suturing_B002", "psml_jaw"] = float("nan")  # nothing to segment phases on
+    schema.write_table(df, t.meta, tmp_path / "bad.parquet")
+    args = ["segment", str(tmp_path / "bad.parquet"), "--method", "phases", "--gripper", "psml_jaw",
+            "-o", str(tmp_path / "p.parquet")]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 1 and not (tmp_path / "p.parquet").exists()
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("surg: error: ") and "'Suturing_B002'" in last and "no finite values" in last
+    r = runner.invoke(app, [*args, "--keep-going", "-j", "2"])
+    assert r.exit_code == 1
+    assert r.stderr.strip().splitlines()[-1] == ("surg: error: 1 of 6 demos failed and were skipped "
+                                                 "(--keep-going): Suturing_B002; the rest were written")
+    got = schema.read_table(tmp_path / "p.parquet").df
+    assert sorted(set(got["demo"])) == sorted(d for d in JIGSAWS_DEMOS if d != "Suturing_B002")
+    good = df[df["demo"] != "Suturing_B002"]
+    schema.write_table(good, t.meta, tmp_path / "good.parquet")
+    run_ok(runner, ["segment", tmp_path / "good.parquet", "--method", "phases", "--gripper", "psml_jaw",
+                    "-o", tmp_path / "g.parquet"])
+    assert schema.read_table(tmp_path / "g.parquet").df.equals(got)
