@@ -40,7 +40,7 @@ def test_readme_commands_run(tmp_path: Path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     for cmd in readme_commands():
         args = shlex.split(cmd)
-        if "|" in args or ">" in args:
+        if any(tok in args for tok in ("|", ">", "&&", ";", "||")):
             r = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True)
         else:
             r = subprocess.run([surg, *args[1:]], cwd=tmp_path, env=env, capture_output=True, text=True)

@@ -603,17 +603,31 @@ def build_demo(name: str, topics: list[Topic], where: str, options: Any,
     -------
     Demo
     """
-    import pandas as pd
-
-    from surgcli.formats.base import Demo
-
     if not topics:
         raise no_arm_topics(where, found)
     streams: list[Stream] = []
     for tp in topics:
         parsed = parse_topic(tp.name)
         assert parsed is not None
-        s = make_stream(tp, parsed[0], parsed[1], where)
+        streams.append(make_stream(tp, parsed[0], parsed[1], where))
+    return demo_from_streams(name, streams, where, options, found, info)
+
+
+def demo_from_streams(name: str, streams: list[Stream], where: str, options: Any,
+                      found: Sequence[tuple[str, str, int]] = (), info: dict[str, Any] | None = None) -> Any:
+    """Assemble one demo on one clock from streams already mapped onto schema columns.
+
+    The second half of :func:`build_demo`, shared with readers that are not ROS
+    containers (the dVRK CSV exports of :mod:`surgcli.formats.dvrk_csv`). Stamps
+    of each stream are sorted and de-duplicated (one warning for all), the clock
+    is picked, and the other streams are resampled onto it.
+    """
+    import pandas as pd
+
+    from surgcli.formats.base import Demo
+
+    kept: list[Stream] = []
+    for s in streams:
         if s.count == 0:
             continue
         idx, rep = clean_timebase(s.stamp_ns)
@@ -621,9 +635,10 @@ def build_demo(name: str, topics: list[Topic], where: str, options: Any,
             s.repeated, s.backwards = rep.n_repeated, rep.n_backwards
             s.stamp_ns = s.stamp_ns[idx]
             s.columns = {k: v[idx] for k, v in s.columns.items()}
-        streams.append(s)
-    if not streams:
-        raise DataError(f"{where}: the CRTK topics {', '.join(t.name for t in topics)} have no messages")
+        kept.append(s)
+    if not kept:
+        raise DataError(f"{where}: the CRTK topics {', '.join(s.topic for s in streams)} have no messages")
+    streams = kept
     clk = pick_clock(streams, options.get("clock"), where)
     rate = options.get("rate")
     tol_opt = options.get("tolerance")

@@ -38,19 +38,10 @@ import numpy as np
 
 from surgcli.errors import DataError, UsageError
 from surgcli.formats.base import Demo, Format, Item, ReadOptions
-from surgcli.streams import Stream, merge_streams
+from surgcli.formats.crtk import KINDS, Stream, demo_from_streams
 
-#: CRTK topic names, and the dVRK 1.x names that mean the same.
-TOPICS = {
-    "measured_cp": "measured_cp", "setpoint_cp": "setpoint_cp",
-    "measured_js": "measured_js", "setpoint_js": "setpoint_js",
-    "jaw/measured_js": "jaw/measured_js", "jaw/setpoint_js": "jaw/setpoint_js",
-    "measured_cv": "measured_cv",
-    "position_cartesian_current": "measured_cp", "position_cartesian_desired": "setpoint_cp",
-    "state_joint_current": "measured_js", "state_joint_desired": "setpoint_js",
-    "state_jaw_current": "jaw/measured_js", "state_jaw_desired": "jaw/setpoint_js",
-    "twist_body_current": "measured_cv",
-}
+#: CRTK topic names, and the dVRK 1.x names that mean the same (shared with the ROS readers).
+TOPICS = KINDS
 _TIME_COLUMNS = ("timestamp", "time", "stamp", "t", "%time")
 _WIDE = re.compile(r"^(?P<arm>[A-Za-z]+[0-9]*)_(?P<field>position_[xyz]|orientation_[xyzw]|velocity_[xyz]|"
                    r"angular_velocity_[xyz]|gripper_angle|joint_[0-9]+)$")
@@ -106,7 +97,7 @@ def _numbers(df: Any, col: str, path: Path, lenient: bool = False) -> np.ndarray
     return vals
 
 
-def _stamps(df: Any, path: Path, lenient: bool) -> np.ndarray:
+def _stamps(df: Any, path: Path, lenient: bool) -> tuple[np.ndarray, int]:
     """Header stamps (ns) of a ``rostopic echo -p`` file; zero stamps fall back to ``%time``."""
     if "field.header.stamp" in df.columns:
         stamp = df["field.header.stamp"].astype(str).str.strip()
@@ -115,28 +106,32 @@ def _stamps(df: Any, path: Path, lenient: bool) -> np.ndarray:
             raise DataError(f"{path}:{r + 2}: column 'field.header.stamp': expected integer nanoseconds, "
                             f"found {stamp.iloc[r]!r}")
         s = stamp.astype(np.int64).to_numpy()
-        if "%time" in df.columns and (s == 0).any():
+        zero = s == 0
+        if "%time" in df.columns and zero.any():
             recv = df["%time"].astype(np.int64).to_numpy()
-            s = np.where(s == 0, recv, s)
-        return s
+            s = np.where(zero, recv, s)
+        return s, int(zero.sum())
     if "%time" in df.columns:
-        return df["%time"].astype(np.int64).to_numpy()
+        return df["%time"].astype(np.int64).to_numpy(), 0
     raise DataError(f"{path}: no time column (expected '%time' or 'field.header.stamp')")
 
 
 def stream_from_echo_csv(path: Path, arm: str, topic: str, lenient: bool = False) -> Stream:
-    """One ``rostopic echo -p`` CSV as a :class:`~surgcli.streams.Stream`."""
+    """One ``rostopic echo -p`` CSV as a :class:`~surgcli.formats.crtk.Stream` of schema columns."""
     df = _read_csv(path)
     cols = set(df.columns)
-    stamps = _stamps(df, path, lenient)
+    stamps, n_zero = _stamps(df, path, lenient)
+    msgtype = "sensor_msgs/JointState"
     out: dict[str, np.ndarray] = {}
-    quats: list[tuple[str, str, str, str]] = []
+    quats: list[list[str]] = []
     sp = "sp_" if topic.startswith("setpoint") or topic == "jaw/setpoint_js" else ""
     if topic in ("measured_cp", "setpoint_cp"):
         if "field.pose.position.x" in cols:
             pre_p, pre_q = "field.pose.position.", "field.pose.orientation."
+            msgtype = "geometry_msgs/PoseStamped"
         elif "field.transform.translation.x" in cols:
             pre_p, pre_q = "field.transform.translation.", "field.transform.rotation."
+            msgtype = "geometry_msgs/TransformStamped"
         else:
             raise DataError(f"{path}: {topic} CSV has neither field.pose.position.x (PoseStamped) nor "
                             "field.transform.translation.x (TransformStamped)")
@@ -145,7 +140,7 @@ def stream_from_echo_csv(path: Path, arm: str, topic: str, lenient: bool = False
         group = tuple(f"{arm}_{sp}q{a}" for a in "xyzw")
         for a, c in zip("xyzw", group, strict=True):
             out[c] = _numbers(df, pre_q + a, path, lenient)
-        quats.append(group)  # type: ignore[arg-type]
+        quats.append(list(group))
     elif topic in ("measured_js", "setpoint_js", "jaw/measured_js", "jaw/setpoint_js"):
         pos = sorted((c for c in cols if re.fullmatch(r"field\.position[0-9]+", c)), key=lambda c: int(c[14:]))
         if not pos:
@@ -162,6 +157,7 @@ def stream_from_echo_csv(path: Path, arm: str, topic: str, lenient: bool = False
                         if c in cols:
                             out[f"{arm}_{short}{k}"] = _numbers(df, c, path, lenient)
     elif topic == "measured_cv":
+        msgtype = "geometry_msgs/TwistStamped"
         for a in "xyz":
             out[f"{arm}_v{a}"] = _numbers(df, f"field.twist.linear.{a}", path, lenient)
             out[f"{arm}_w{a}"] = _numbers(df, f"field.twist.angular.{a}", path, lenient)
@@ -171,7 +167,12 @@ def stream_from_echo_csv(path: Path, arm: str, topic: str, lenient: bool = False
         keep = np.isfinite(np.column_stack(list(out.values()))).all(axis=1)
         stamps = stamps[keep]
         out = {k: v[keep] for k, v in out.items()}
-    return Stream(arm=arm, topic=topic, stamps_ns=stamps, columns=out, quaternions=quats)
+    frame_ids = sorted(set(df["field.header.frame_id"].astype(str))) if "field.header.frame_id" in cols else []
+    names = tuple(df[c].iloc[0] for c in sorted((c for c in cols if re.fullmatch(r"field\.name[0-9]+", c)),
+                                                key=lambda c: int(c[10:])))
+    return Stream(topic=f"/{arm.upper()}/{topic}", msgtype=msgtype, arm=arm, kind=topic, stamp_ns=stamps,
+                  columns=out, quaternions=quats, frame_ids=frame_ids, names=names, count=len(stamps),
+                  zero_stamps=n_zero, info={"file": str(path)})
 
 
 def _time_seconds(df: Any, path: Path, spec: dict[str, Any] | None, lenient: bool) -> tuple[np.ndarray, str]:
@@ -367,8 +368,6 @@ class DvrkCsvFormat(Format):
         return [Demo(name=name, df=rows, info=info, arms=arms_meta, rate_hz=None, notes=notes)]
 
     def _read_echo(self, item: Item, options: ReadOptions, name: str) -> Demo:
-        import pandas as pd
-
         streams = []
         for f in item.paths:
             at = arm_topic_from_name(f)
@@ -380,18 +379,10 @@ class DvrkCsvFormat(Format):
                 raise UsageError(f"{f}: the file name does not say the arm and topic (like PSM1-measured_cp.csv); "
                                  "give --arm and --topic")
             streams.append(stream_from_echo_csv(f, arm, topic, options.lenient))
-        stamps, cols, rep = merge_streams(streams, clock=options.get("clock"), rate_hz=options.get("rate"))
-        rows = pd.DataFrame(cols)
-        rows.insert(0, "stamp_ns", stamps)
-        rows.insert(0, "t", (stamps - stamps[0]).astype(float) * 1e-9)
-        rows.insert(0, "frame", np.arange(len(stamps), dtype=np.int64))
-        notes = [n for n in [rep.timebase_note(name)] if n]
-        for s, k in rep.nulls.items():
-            notes.append(f"{name}: {k} samples of {s} are null (no sample within tolerance of the clock)")
-        arms_meta = {s.arm: {"frame": "as recorded (header.frame_id)", "units": _UNITS} for s in streams}
-        info = {"layout": "rostopic-echo", "clock": rep.clock,
-                "topics": {s.name: str(f) for s, f in zip(streams, item.paths, strict=True)}}
-        return Demo(name=name, df=rows, info=info, arms=arms_meta, rate_hz=options.get("rate"), notes=notes)
+        demo = demo_from_streams(name, streams, name, options,
+                                 found=[(st.topic, st.msgtype, st.count) for st in streams],
+                                 info={"layout": "rostopic-echo"})
+        return demo  # type: ignore[no-any-return]
 
 
 _UNITS = {"position": "m", "velocity": "m/s", "angular_velocity": "rad/s", "jaw": "rad",

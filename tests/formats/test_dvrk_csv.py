@@ -98,7 +98,7 @@ def test_repeated_and_backwards_stamps_counted(tmp_path: Path, caplog):
         t = ingest([d])
     assert t.df["stamp_ns"].tolist() == [100, 200, 250, 300, 400]
     assert t.df["psm1_x"].tolist() == [0, 2, 4, 3, 5]  # the last of equal stamps
-    msgs = [r.getMessage() for r in caplog.records if "time stamps" in r.getMessage()]
+    msgs = [r.getMessage() for r in caplog.records if "header stamps" in r.getMessage()]
     assert len(msgs) == 1 and "1 repeated and 1 backwards" in msgs[0]
 
 
