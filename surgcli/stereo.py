@@ -392,6 +392,76 @@ def curve_points(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, low:
     return X[front], lv, rv, pl[front]
 
 
+def _circle_conic(P: np.ndarray, centre: np.ndarray, u: np.ndarray, v: np.ndarray, r: float) -> np.ndarray:
+    """Image conic (3×3, ``xᵀ C x = 0``) of the circle ``centre + r (cos t u + sin t v)`` under ``P`` (3×4)."""
+    H = P[:, :3] @ np.column_stack([r * u, r * v, centre]) + np.outer(P[:, 3], [0.0, 0.0, 1.0])
+    Hi = np.linalg.inv(H)
+    return np.asarray(Hi.T @ np.diag([1.0, 1.0, -1.0]) @ Hi)
+
+
+def _sampson(C: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    x, y = pts[:, 0], pts[:, 1]
+    a, b, c, d, e, f = C[0, 0], 2 * C[0, 1], C[1, 1], 2 * C[0, 2], 2 * C[1, 2], C[2, 2]
+    F = a * x * x + b * x * y + c * y * y + d * x + e * y + f
+    gx = 2 * a * x + b * y + d
+    gy = b * x + 2 * c * y + e
+    return np.asarray(F / np.maximum(np.hypot(gx, gy), 1e-300))
+
+
+def refine_circle(circ: Circle3D, views: tuple[CurveView, CurveView], rect: Rectifier,
+                  max_pixels: int = 300) -> Circle3D:
+    """Refine a triangulated circle against the pixels of both images.
+
+    Minimises the Sampson distances of each image's curve pixels (rectified) to the
+    conic that the 3-D circle projects to, over centre, normal and radius (robust
+    soft-L1 loss at the stroke half-width). This uses every pixel on the curve,
+    including where it runs along the epipolar lines and gives no correspondences,
+    and the shape of each image of the circle, which depends on the normal.
+
+    Returns the refined circle (its ``residuals`` are left as they were).
+    """
+    from scipy.optimize import least_squares
+
+    z0 = circ.normal / np.linalg.norm(circ.normal)
+    e1, e2 = circ.basis[0], circ.basis[1]
+    # projections of left-camera coordinates into the rectified images
+    M = np.eye(4)
+    M[:3, :3] = rect.R1
+    PL, PR = rect.P1 @ M, rect.P2 @ M
+    pix = []
+    for v in views:
+        pts = v.rect[v.ellipse.inliers]
+        step = max(1, len(pts) // max_pixels)
+        pix.append(pts[::step])
+    scale = max(float(np.mean([v.half_width for v in views])), 0.5) + 0.5
+    c0, r0 = circ.center, circ.radius
+
+    def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        n = z0 + p[3] * e1 + p[4] * e2
+        n = n / np.linalg.norm(n)
+        u = e1 - (e1 @ n) * n
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        return c0 + p[:3] * r0, n, u, w, r0 * (1 + p[5])
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        c, _, u, w, r = unpack(p)
+        return np.concatenate([_sampson(_circle_conic(PL, c, u, w, r), pix[0]),
+                               _sampson(_circle_conic(PR, c, u, w, r), pix[1])])
+
+    try:
+        sol = least_squares(residuals, np.zeros(6), loss="soft_l1", f_scale=scale, method="trf", max_nfev=40)
+    except (np.linalg.LinAlgError, ValueError):
+        return circ
+    if not np.all(np.isfinite(sol.x)):
+        return circ
+    c, n, u, w, r = unpack(sol.x)
+    # a refinement that moves far from the triangulated fit is not trusted
+    if np.linalg.norm(c - c0) > 0.5 * r0 or abs(r - r0) > 0.25 * r0 or float(abs(n @ z0)) < np.cos(np.radians(20)):
+        return circ
+    return Circle3D(center=c, normal=n, radius=float(r), basis=np.stack([u, w]), residuals=circ.residuals)
+
+
 # --- the three targets ------------------------------------------------------------------
 
 def _orient_normal(n: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -492,9 +562,14 @@ class CirclePose:
                 "n_points": int(self.n_points), "rms_residual_m": self.rms_residual_m}
 
 
+def _with_residuals(circ: Circle3D, points: np.ndarray) -> Circle3D:
+    circ.residuals = _circle_residuals(circ, points)
+    return circ
+
+
 def needle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | Rectifier,
                 low: HSV = (40, 80, 40), high: HSV = (85, 255, 255),
-                names: tuple[object, object] = ("left", "right")) -> NeedlePose:
+                names: tuple[object, object] = ("left", "right"), refine: bool = True) -> NeedlePose:
     """6-DoF pose of a circular needle (an open arc) from a stereo pair (seed 001 §3.3).
 
     Parameters
@@ -506,6 +581,8 @@ def needle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | 
         Needle colour range, OpenCV units.
     names : (str, str)
         What error messages call the images.
+    refine : bool
+        Refine the triangulated circle against both images' pixels (:func:`refine_circle`).
 
     Returns
     -------
@@ -524,6 +601,8 @@ def needle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | 
     if len(X) < 6:
         raise DataError(f"{names[0]}, {names[1]}: only {len(X)} needle points in front of the cameras")
     circ, keep = robust_circle_3d(X)
+    if refine:
+        circ = _with_residuals(refine_circle(circ, (lv, rv), rect), X[keep])
     z = _orient_normal(circ.normal, circ.center)
     e0, e1, mid = _arc_ends(lv)
     rays = rect.ray(np.stack([e0, e1, mid]))
@@ -546,15 +625,19 @@ def needle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | 
 
 def circle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | Rectifier,
                 low: HSV = (0, 0, 0), high: HSV = (179, 255, 60),
-                names: tuple[object, object] = ("left", "right")) -> CirclePose:
+                names: tuple[object, object] = ("left", "right"), refine: bool = False) -> CirclePose:
     """Centre, normal and radius of a closed pattern circle (seed 000 §V-B-1, Fig. 8).
 
     The frame has ``z`` = normal (towards the camera), ``x`` = the left camera's x
-    axis projected into the plane, ``y = z × x``. Parameters as :func:`needle_pose`.
+    axis projected into the plane, ``y = z × x``. Parameters as :func:`needle_pose`;
+    ``refine`` is off by default here: a closed ring gives correspondences all round,
+    and on rendered rings the refinement did not improve the triangulated fit.
     """
     rect = calib if isinstance(calib, Rectifier) else Rectifier(calib)
     X, lv, rv, _ = curve_points(left, right, rect, low, high, "circle", names)
     circ, keep = robust_circle_3d(X)
+    if refine:
+        circ = _with_residuals(refine_circle(circ, (lv, rv), rect), X[keep])
     z = _orient_normal(circ.normal, circ.center)
     x = np.array([1.0, 0.0, 0.0]) - z[0] * z
     if np.linalg.norm(x) < 1e-6:
