@@ -93,10 +93,26 @@ def runs(labels: np.ndarray) -> list[Segment]:
     n = len(labels)
     if n == 0:
         return out
-    change = [0] + [i for i in range(1, n) if labels[i] != labels[i - 1]] + [n]
-    for a, b in zip(change[:-1], change[1:], strict=True):
-        if labels[a] is not None:
-            out.append((a, b, str(labels[a])))
+    lab = np.asarray(labels, dtype=object)
+    vocab: dict[Any, int] = {None: -1}
+    codes = np.array([vocab.setdefault(v, len(vocab)) for v in lab], dtype=np.int64)
+    return _code_runs(codes, lab)
+
+
+def _code_runs(codes: np.ndarray, names: Any) -> list[Segment]:
+    """Runs of an integer label array (``-1`` = background); ``names[i]`` names a run starting at ``i``."""
+    n = len(codes)
+    if n == 0:
+        return []
+    change = np.concatenate([[0], np.flatnonzero(codes[1:] != codes[:-1]) + 1, [n]]).astype(int)
+    return [(int(a), int(b), str(names[a])) for a, b in zip(change[:-1], change[1:], strict=True)
+            if codes[a] >= 0]
+
+
+def _frame_codes(segments: Sequence[Segment], n: int, vocab: dict[str, int]) -> np.ndarray:
+    out = np.full(n, -1, dtype=np.int64)
+    for s, e, lab in segments:
+        out[max(0, s):min(n, e)] = vocab.setdefault(lab, len(vocab))
     return out
 
 
@@ -235,13 +251,19 @@ def score_demo(pred: Sequence[Segment], gt: Sequence[Segment], tolerance: int = 
     counts : DemoCounts
     """
     n = max([e for _, e, _ in pred] + [e for _, e, _ in gt] + [0])
-    pl = frame_labels(pred, n)
-    gl = frame_labels(gt, n)
-    covered = np.array([v is not None for v in gl], dtype=bool)
+    vocab: dict[str, int] = {}
+    pc = _frame_codes(pred, n, vocab)
+    gc = _frame_codes(gt, n, vocab)
+    names = np.empty(len(vocab), dtype=object)
+    for lab, k in vocab.items():
+        names[k] = lab
+    covered = gc >= 0
     c = DemoCounts()
     c.frames = int(covered.sum())
-    c.correct = int(sum(1 for a, b in zip(pl[covered], gl[covered], strict=True) if a == b))
-    pr, gr = runs(pl), runs(gl)
+    c.correct = int((pc[covered] == gc[covered]).sum())
+    pr = _code_runs(pc, names[np.clip(pc, 0, None)] if len(vocab) else pc)
+    gr = _code_runs(gc, names[np.clip(gc, 0, None)] if len(vocab) else gc)
+
     c.edit_distance = levenshtein([r[2] for r in pr], [r[2] for r in gr])
     c.edit_length = max(len(pr), len(gr))
     c.overlaps = {tau: overlap_counts(pr, gr, tau) for tau in overlaps}
