@@ -25,6 +25,8 @@ demo: $(VENV)/.installed
 	$(SURG) info $(OUT)/demos.parquet
 	$(SURG) segment $(OUT)/demos.parquet --method annotations -o $(OUT)/segments.parquet
 	$(SURG) learn-dmp $(OUT)/demos.parquet $(OUT)/segments.parquet --arm psmr -o $(OUT)/library.json
+	$(SURG) ingest $(SAMPLE)/jigsaws -o $(OUT)/scale_demos/ --jobs 2
+	$(SURG) learn-dmp $(OUT)/scale_demos $(OUT)/segments.parquet --arm psmr -o $(OUT)/scale_library.json --jobs 2
 	$(SURG) rollout $(OUT)/library.json --action Suturing_B001/3 --goal 0.1224,0.0462,0.1381 --keep-speed \
 	    -o $(OUT)/g2_new_goal.parquet
 	$(SURG) rollout $(OUT)/library.json --sequence Suturing_B001/3,Suturing_B001/4,Suturing_B001/5 \
