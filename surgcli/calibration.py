@@ -28,6 +28,7 @@ import csv
 import glob
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -373,7 +374,13 @@ def _stereo_from_ros(left: Path, right: Path) -> StereoCalibration:
                              R1=a["R"], R2=b["R"], P1=a["P"], P2=P2, source=f"{left}+{right}")
 
 
-def read_calibration(paths: str | os.PathLike[str] | list[str | os.PathLike[str]]) -> StereoCalibration:
+def _paths(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[Path]:
+    if isinstance(paths, (str, os.PathLike)):
+        return [Path(paths)]
+    return [Path(p) for p in paths]
+
+
+def read_calibration(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> StereoCalibration:
     """Read a stereo calibration from one or two files.
 
     Parameters
@@ -393,7 +400,7 @@ def read_calibration(paths: str | os.PathLike[str] | list[str | os.PathLike[str]
     DataError
         Unreadable or incomplete file, in one line naming the file and what is missing.
     """
-    plist = [Path(p) for p in (paths if isinstance(paths, (list, tuple)) else [paths])]
+    plist = _paths(paths)
     if not plist or len(plist) > 2:
         raise UsageError(f"--calib: expected one or two calibration files, got {len(plist)}")
     for p in plist:
@@ -425,14 +432,15 @@ def read_calibration(paths: str | os.PathLike[str] | list[str | os.PathLike[str]
                      "camera_info files or an OpenCV intrinsics + extrinsics pair")
 
 
-def read_camera(paths: str | os.PathLike[str] | list[str | os.PathLike[str]], camera: str = "left") -> CameraModel:
+def read_camera(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+                camera: str = "left") -> CameraModel:
     """Read one camera's intrinsics: from a stereo calibration (``camera`` left or right),
     a single ROS ``camera_info``, or an OpenCV single-camera file (``camera_matrix``,
     ``distortion_coefficients``, as written by OpenCV's calibration sample).
     """
     if camera not in ("left", "right"):
         raise UsageError(f"--camera: expected left or right, got {camera!r}")
-    plist = [Path(p) for p in (paths if isinstance(paths, (list, tuple)) else [paths])]
+    plist = _paths(paths)
     if len(plist) == 1:
         p = plist[0]
         if not p.is_file():
@@ -740,7 +748,7 @@ def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple
     def run(sel: list[int]) -> tuple[Any, ...]:
         ol, il, ir, (r1, K1, D1, _, _), (r2, K2, D2, _, _) = mono(sel)
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 200, 1e-9)
-        res = cv2.stereoCalibrateExtended(ol, il, ir, K1, D1, K2, D2, size, None, None,
+        res = cv2.stereoCalibrateExtended(ol, il, ir, K1, D1, K2, D2, size, None, None,  # type: ignore[call-overload]
                                           flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=crit)
         rms, K1, D1, K2, D2, R, T = res[:7]
         per_view = np.asarray(res[-1], dtype=np.float64).reshape(len(sel), 2)

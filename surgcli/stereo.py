@@ -844,6 +844,16 @@ class StereoFrame:
     names: tuple[str, str]
 
 
+def _decoded(a: np.ndarray, b: np.ndarray) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    """A loader of two images already decoded."""
+    return lambda: (a, b)
+
+
+def _from_files(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    """A loader that decodes two image files when called (in a worker thread)."""
+    return lambda: (read_image(a), read_image(b))
+
+
 def _images_in(folder: Path) -> list[Path]:
     files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()]
     return sorted(files, key=_natural_key)
@@ -874,8 +884,7 @@ def _video_frames(left: Path, right: Path, demo: str, rate: float | None) -> Ite
             ok2, b = caps[1].read()
             if not (ok1 and ok2):
                 break
-            yield StereoFrame(k, k / fps, demo, (lambda a=a, b=b: (a, b)),
-                              (f"{left.name}#{k}", f"{right.name}#{k}"))
+            yield StereoFrame(k, k / fps, demo, _decoded(a, b), (f"{left.name}#{k}", f"{right.name}#{k}"))
             k += 1
     finally:
         for c in caps:
@@ -902,8 +911,7 @@ def stereo_frames(left: str | os.PathLike[str], right: str | os.PathLike[str], d
             raise DataError(f"{lp} has {len(lf)} images but {rp} has {len(rf)} (expected left/right pairs)")
         hz = rate or 30.0
         for k, (a, b) in enumerate(zip(lf, rf, strict=True)):
-            yield StereoFrame(k, k / hz, name, (lambda a=a, b=b: (read_image(a), read_image(b))),
-                              (str(a), str(b)))
+            yield StereoFrame(k, k / hz, name, _from_files(a, b), (str(a), str(b)))
         return
     if lp.is_file() and rp.is_file() and lp.suffix.lower() in VIDEO_SUFFIXES:
         yield from _video_frames(lp, rp, name, rate)
@@ -950,11 +958,11 @@ def frames_table_pairs(table: Any, base: Path | None = None) -> Iterator[StereoF
             if has_idx and not _isnan(row.left_index):
                 li, ri = int(row.left_index), int(row.right_index)
                 a, b = grab(lpath, li), grab(rpath, ri)
-                yield StereoFrame(int(row.frame), float(row.t), str(row.demo), (lambda a=a, b=b: (a, b)),
+                yield StereoFrame(int(row.frame), float(row.t), str(row.demo), _decoded(a, b),
                                   (f"{Path(lpath).name}#{li}", f"{Path(rpath).name}#{ri}"))
             else:
-                yield StereoFrame(int(row.frame), float(row.t), str(row.demo),
-                                  (lambda a=lpath, b=rpath: (read_image(a), read_image(b))), (lpath, rpath))
+                yield StereoFrame(int(row.frame), float(row.t), str(row.demo), _from_files(lpath, rpath),
+                                  (lpath, rpath))
     finally:
         for c in caps.values():
             c.release()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -97,7 +98,7 @@ def triangulate_cli(
     if table is not None:
         frames = stereo.frames_table_pairs(table, base=lp.parent)
         total = len(table.df)
-        demos_meta = {d: {} for d in table.df["demo"].unique().tolist()}
+        demos_meta: dict[str, dict[str, object]] = {d: {} for d in table.df["demo"].unique().tolist()}
     else:
         assert rp is not None
         frames = stereo.stereo_frames(lp, rp, demo=demo, rate=rate)
@@ -127,7 +128,7 @@ def _write_json(path: str, doc: dict) -> None:
         tmp.write_text(json.dumps(doc, indent=2, default=_default) + "\n")
 
 
-def _write_png(path: Path, img: object) -> None:
+def _write_png(path: Path, img: Any) -> None:
     import cv2
 
     from surgcli.errors import UsageError
