@@ -95,7 +95,7 @@ def test_annotations_follow_the_frame_column():
 
 def _arm(df, arm, v, jaw):
     t = df["t"].to_numpy()
-    dt = t[1] - t[0]
+    dt = t[1] - t[0] if len(t) > 1 else 1.0
     p = np.cumsum(v, axis=0) * dt
     for k, c in enumerate("xyz"):
         df[f"{arm}_{c}"] = p[:, k]
@@ -271,3 +271,38 @@ def test_driver_errors():
         segment(df, "motion", arms=["psm9"])
     with pytest.raises(UsageError, match="no 'gesture' column"):
         segment(df, "annotations")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-0.2, 1.2), min_size=1, max_size=120), st.integers(1, 5))
+def test_phases_tile_the_demo_in_cycle_order(values, k):
+    g = np.array(values)
+    got = phase_bounds(g, PhaseParams(hold_frames=k))
+    assert got[0][0] == 0 and got[-1][1] == len(g)
+    assert all(a < b for a, b, _ in got)
+    assert all(x[1] == y[0] for x, y in zip(got[:-1], got[1:], strict=True))
+    order = {"align": 0, "grasp": 1, "transfer": 2, "release": 3}
+    for x, y in zip(got[:-1], got[1:], strict=True):
+        assert (order[y[2]] - order[x[2]]) % 4 in (1, 2)   # next phase, or Align skipped to Grasp
+    for _a, b, lab in got:
+        if lab == "grasp" and b < len(g):
+            assert (g[b - k:b] <= 0.2).all()                 # ends after K closed frames
+        if lab == "release" and b < len(g):
+            assert (g[b - k:b] >= 0.8).all()
+
+
+def test_tiny_demos_and_pickling():
+    import pickle
+
+    from surgcli.segmentation import segment_demo
+
+    for n in (1, 2, 5):
+        df = _arm(_demo(n), "psm1", np.zeros((n, 3)), np.zeros(n))
+        out = segment_motion(df, "psm1")
+        assert out[["start", "stop"]].values.tolist() == [[0, n]]
+    assert np.isnan(segment_motion(_arm(_demo(1), "psm1", np.zeros((1, 3)), np.zeros(1)), "psm1")["t_stop"][0])
+    df = synthetic_motion()
+    fn = pickle.loads(pickle.dumps(segment_demo))
+    p = pickle.loads(pickle.dumps(MotionParams(min_duration=3.0)))
+    pd.testing.assert_frame_equal(fn(df, "motion", ["psm1"], False, None, p),
+                                  segment_motion(df, "psm1", {"min_duration": 3.0}))
