@@ -155,3 +155,15 @@ def test_help_defaults_match_the_library():
             assert float(m.group(1)) == defaults[name], name
             quoted += 1
     assert quoted >= 12
+
+
+def test_stdin_to_stdout(runner, demos: Path):
+    import io
+
+    import pyarrow.parquet as pq
+
+    r = runner.invoke(app, ["segment", "-", "-m", "annotations", "-o", "-"], input=demos.read_bytes())
+    assert r.exit_code == 0, r.stderr
+    table = pq.read_table(io.BytesIO(r.stdout_bytes))
+    assert b"surgcli" in table.schema.metadata
+    assert table.num_rows == len(segment(read_table(demos).df, "annotations"))
