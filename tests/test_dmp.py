@@ -401,3 +401,19 @@ def test_property_rollout_batch_is_per_action(n_basis, steps):
         np.testing.assert_allclose(ri.lin[0], r.lin[i], atol=1e-13)
         np.testing.assert_allclose(ri.quat[0], r.quat[i], atol=1e-13)
     assert np.allclose(np.linalg.norm(r.quat, axis=-1), 1.0, atol=1e-12)
+
+
+def test_segment_at_rest_stays_at_rest():
+    # no motion at all: zero start->goal distance, zero rotation; nothing may become NaN
+    n = 60
+    t = np.arange(n) / 30.0
+    pos = np.tile([0.01, 0.02, 0.03], (n, 1))
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    a = _fit_one((t, pos, quat, np.full(n, 0.2)))
+    np.testing.assert_allclose(a.weights_position, 0.0, atol=1e-12)
+    df = dmp.rollout(a)
+    np.testing.assert_allclose(_pos(df), pos, atol=1e-12)
+    assert np.isfinite(df.drop(columns=["demo", "gesture"]).to_numpy(dtype=float)).all()
+    moved = dmp.rollout(a, goal=[0.02, 0.02, 0.03])  # translation: the spring alone, no overshoot
+    x = moved["psmr_x"].to_numpy()
+    assert (np.diff(x) >= -1e-12).all() and x[-1] == pytest.approx(0.02, abs=1e-4)
