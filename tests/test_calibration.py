@@ -123,9 +123,16 @@ def test_calibrate_errors(opencv_samples: Path, tmp_path: Path) -> None:
         calibrate_stereo(str(tmp_path / "nothing*.jpg"), str(opencv_samples / "right0*.jpg"), (9, 6), 0.025)
     with pytest.raises(UsageError, match="matches 9 images but --right matches 1"):
         calibrate_stereo(str(opencv_samples / "left0*.jpg"), str(opencv_samples / "right01.jpg"), (9, 6), 0.025)
-    with pytest.raises(DataError, match="board 7x5 found in 0 of 3 pairs"):
-        calibrate_stereo([str(opencv_samples / f"left0{i}.jpg") for i in (1, 2, 3)],
-                         [str(opencv_samples / f"right0{i}.jpg") for i in (1, 2, 3)], (7, 5), 0.025)
+    for k in range(3):
+        cv2.imwrite(str(tmp_path / f"blank{k}.png"), np.full((48, 64), 128, np.uint8))
+    blanks = [str(tmp_path / f"blank{k}.png") for k in range(3)]
+    with pytest.raises(DataError, match="board 9x6 found in 0 of 3 pairs"):
+        calibrate_stereo(blanks, blanks, (9, 6), 0.025)
+    (tmp_path / "broken.png").write_bytes(b"not an image")
+    with pytest.raises(DataError, match="broken.png: not a readable image"):
+        calibrate_stereo([str(tmp_path / "broken.png")], [blanks[0]], (9, 6), 0.025)
+    with pytest.raises(DataError, match="image is 640×480 but .* is 64×48"):
+        calibrate_stereo([blanks[0], str(opencv_samples / "left01.jpg")], [blanks[1], blanks[2]], (9, 6), 0.025)
 
 
 # --- reading the real files ------------------------------------------------------------
