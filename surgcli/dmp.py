@@ -918,6 +918,13 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
             raise UsageError(f"--objects: give --target LABEL=OBJECT; the table has objects "
                              f"{', '.join(object_names)}")
         tg = {"*": object_names[0]}
+    for c in ("demo", "label", "start", "stop"):
+        if c not in segments.columns:
+            raise DataError(f"segments: no column {c!r} (expected demo, index, label, start, stop)")
+    if "index" not in segments.columns:
+        from surgcli.schema import complete_segments
+
+        segments = complete_segments(segments)
     segs = _segments_of(demos, segments, arm, labels, objects, tg, source)
     resampled = 0
     prepared = []

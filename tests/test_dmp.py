@@ -311,6 +311,10 @@ def test_fit_actions_bad_inputs():
         dmp.fit_actions(demos, segs, objects=demos.head(0), targets=["needle"])
     with pytest.raises(DataError, match="shorter than 5 samples"):
         dmp.fit_actions(demos, segs.assign(stop=3))
+    with pytest.raises(DataError, match="segments: no column 'label'"):
+        dmp.fit_actions(demos, segs.drop(columns=["label"]))
+    # a foreign segments frame without 'index' gets one (per demo, in order)
+    assert dmp.fit_actions(demos, segs.drop(columns=["index"])).names() == ["demo0/0"]
 
 
 def test_irregular_time_stamps_are_resampled():
