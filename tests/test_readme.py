@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -33,15 +32,22 @@ def test_readme_has_a_tour():
     assert len(readme_commands()) >= 5
 
 
-def test_readme_commands_run(tmp_path: Path):
+def test_readme_commands_run(tmp_path: Path, monkeypatch):
+    """Plain commands run in-process through the Typer app (one import, fast); shell lines run in a shell."""
+    from typer.testing import CliRunner
+
+    from surgcli.cli import app
+
     (tmp_path / "sample_data").symlink_to(REPO / "sample_data")
     (tmp_path / "out").mkdir()
-    surg = shutil.which("surg", path=str(Path(sys.executable).parent)) or "surg"
+    monkeypatch.chdir(tmp_path)
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    runner = CliRunner()
     for cmd in readme_commands():
         args = shlex.split(cmd)
         if any(tok in args for tok in ("|", ">", "&&", ";", "||")):
             r = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True)
+            assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-2000:]}"
         else:
-            r = subprocess.run([surg, *args[1:]], cwd=tmp_path, env=env, capture_output=True, text=True)
-        assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-2000:]}"
+            res = runner.invoke(app, args[1:])
+            assert res.exit_code == 0, f"README command failed: {cmd}\n{res.output[-2000:]}"
