@@ -194,3 +194,39 @@ def test_readme_stereo_tour_runs(runner, sample_data: Path, tmp_path: Path, monk
         assert args[0] == "surg"
         r = runner.invoke(app, args[1:])
         assert r.exit_code == 0, f"{cmd}\n{r.output}"
+
+
+def test_videos_and_a_video_frames_table(runner, scene: dict, tmp_path: Path) -> None:
+    d = scene["dir"]
+    frames = [(cv2.imread(str(d / "left.png")), cv2.imread(str(d / "right.png"))),
+              (cv2.imread(str(d / "blank_left.png")), cv2.imread(str(d / "blank_right.png")))]
+    for side, k in (("capture1", 0), ("capture2", 1)):
+        w = cv2.VideoWriter(str(tmp_path / f"rec_{side}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (640, 480))
+        assert w.isOpened()
+        for f in frames:
+            w.write(f[k])
+        w.release()
+    out = tmp_path / "objects.parquet"
+    r = _run(runner, ["triangulate", tmp_path / "rec_capture1.avi", tmp_path / "rec_capture2.avi", "--calib",
+                      d / "calib.yaml", "-o", out])
+    assert r.exit_code == 0, r.output
+    t = read_table(out, kind="objects")
+    assert t.df["ok"].tolist() == [True, False]
+    np.testing.assert_allclose(t.df["t"], np.arange(2) / 20.0, rtol=1e-6)
+    assert set(t.df["demo"]) == {"rec"}
+    c = t.df.loc[0, ["x", "y", "z"]].to_numpy(float)
+    assert np.linalg.norm(c - scene["needle"].center) < 0.002
+    # the same through `surg ingest` (stereo-video) and its frames table
+    ft = tmp_path / "frames.parquet"
+    r = _run(runner, ["ingest", tmp_path, "--calib", d / "calib.yaml", "-o", ft])
+    assert r.exit_code == 0, r.output
+    tbl = read_table(ft, kind="frames")
+    assert tbl.df["left_index"].tolist() == [0, 1]
+    from surgcli.schema import write_table
+
+    rev = tmp_path / "reversed.parquet"  # rows out of order: the reader seeks in the videos
+    write_table(tbl.df.iloc[::-1].reset_index(drop=True), tbl.meta, rev)
+    r = _run(runner, ["triangulate", rev, "-o", tmp_path / "o2.parquet"])
+    assert r.exit_code == 0, r.output
+    t2 = read_table(tmp_path / "o2.parquet", kind="objects")
+    np.testing.assert_allclose(t2.df[["x", "y", "z"]].to_numpy(float), t.df[["x", "y", "z"]].to_numpy(float))
