@@ -23,7 +23,9 @@ figure-8; ``buffer(0)`` silently drops one of them.
 
 A mask pixel ``(col, row)`` is the square of side ``scale`` centred on
 ``(col, row)·scale`` metres, so the piece of a mask is the exact union of its
-pixel squares and its area is the pixel count times ``scale²``.
+pixel squares and its area is the pixel count times ``scale²``. Its E_I and
+E_O are computed from that union as a polygon or, for noisy masks, on the
+raster (:func:`score_mask`); both give the same areas.
 """
 
 from __future__ import annotations
