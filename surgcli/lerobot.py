@@ -540,10 +540,18 @@ class FrameReader:
         beside = self.base / q
         return str(beside if beside.exists() or not q.exists() else q)
 
-    def read(self, path: str, index: int | None, where: str) -> np.ndarray:
+    def read(self, path: Any, index: int | None, where: str) -> np.ndarray:
+        """One frame as RGB, shape (h, w, 3): ``path`` is an image file, a video (with ``index``) or encoded bytes."""
         import cv2
 
-        p = self._path(path)
+        if isinstance(path, (bytes, bytearray, memoryview)):
+            img = cv2.imdecode(np.frombuffer(bytes(path), dtype=np.uint8), cv2.IMREAD_COLOR)
+            if img is None:
+                raise DataError(f"{where}: cannot decode the image bytes")
+            return np.ascontiguousarray(img[:, :, ::-1])
+        if path is None or (isinstance(path, float) and path != path) or path == "":
+            raise DataError(f"{where}: no image (null)")
+        p = self._path(str(path))
         if index is None or index < 0:
             img = cv2.imread(p, cv2.IMREAD_COLOR)
             if img is None:
@@ -644,6 +652,7 @@ class _VideoPlan:
     key: str
     column: str
     index_column: str | None
+    source: str = "frames"  # or "table": image_<name> columns of the demonstrations table
 
 
 def _video_sources(frames: pd.DataFrame) -> list[_VideoPlan]:
@@ -961,6 +970,20 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         except ImportError:
             raise UsageError("--frames needs PyAV: pip install 'surgcli[video]'") from None
 
+    table_base = Path(source).resolve().parent if not hasattr(source, "df") else Path(".")
+    for c in cols:
+        if c.startswith("image_") and len(c) > 6:
+            key = f"observation.images.{c[6:]}"
+            if any(v.key == key for v in video_plans):
+                raise UsageError(f"--frames: {key} comes from both the frames table and column {c!r}")
+            video_plans.append(_VideoPlan(key, c, None, "table"))
+    if any(v.source == "table" for v in video_plans):
+        try:
+            import av  # noqa: F401
+        except ImportError:
+            raise UsageError(f"columns {', '.join(v.column for v in video_plans if v.source == 'table')} "
+                             "hold images; writing them as video needs PyAV: pip install 'surgcli[video]'") from None
+
     extra_cols = {}
     if "reward" in df.columns and df["reward"].notna().all():
         extra_cols["next.reward"] = "reward"
@@ -972,7 +995,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
 
     with atomic_directory(out) as tmp:
         writer = _Writer(tmp, ver, rate, chunks_size, data_files_size_in_mb, video_files_size_in_mb,
-                         video_plans, codec, gop, frames_base)
+                         video_plans, codec, gop, frames_base, table_base)
         try:
             for e, (demo, ddf) in enumerate(demos):
                 dm = demos_meta.get(demo) or {}
@@ -987,7 +1010,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                     fdemo = frames_tbl[frames_tbl["demo"] == demo].sort_values("t")
                     if len(fdemo) == 0:
                         raise DataError(f"{frames}: no frames for demo {demo!r} (every episode needs its video)")
-                writer.add(e, ep, fdemo)
+                writer.add(e, ep, fdemo, ddf)
             features = _features(state_cols, plan, extra_cols, seg_df is not None)
             provenance: dict[str, Any] = {
                 "surgcli_version": __version__,
@@ -1086,7 +1109,8 @@ class _Writer:
     """Writes episodes one at a time in the layout of ``version``."""
 
     def __init__(self, root: Path, version: str, fps: float, chunks_size: int, data_mb: float, video_mb: float,
-                 video_plans: list[_VideoPlan], codec: str, gop: int, frames_base: Path) -> None:
+                 video_plans: list[_VideoPlan], codec: str, gop: int, frames_base: Path,
+                 table_base: Path | None = None) -> None:
         self.root = root
         self.version = version
         self.fps = fps
@@ -1097,6 +1121,7 @@ class _Writer:
         self.codec = codec
         self.gop = gop
         self.reader = FrameReader(frames_base)
+        self.table_reader = FrameReader(table_base or Path("."))
         self.tasks: dict[str, int] = {}
         self.subtasks: dict[str, int] = {}
         self.total_frames = 0
@@ -1112,7 +1137,8 @@ class _Writer:
         self._vshape: dict[str, tuple[int, int]] = {}
         self._vreport: dict[str, dict[str, Any]] = {
             v.key: {"dropped": 0, "repeated": 0, "max_offset_s": 0.0, "beyond_half_period": 0,
-                    "source_column": v.column} for v in video_plans}
+                    "source_column": v.column, "source": "frames table" if v.source == "frames"
+                    else "demonstrations table"} for v in video_plans}
         self._seen_labels: dict[str, None] = {}
 
     @staticmethod
@@ -1123,7 +1149,7 @@ class _Writer:
             table.setdefault(str(uniq[j]), len(table))
         return np.array([table[str(u)] for u in uniq], dtype=np.int64)[inv]
 
-    def add(self, e: int, ep: Episode, frames_demo: pd.DataFrame | None) -> None:
+    def add(self, e: int, ep: Episode, frames_demo: pd.DataFrame | None, demo_df: pd.DataFrame | None = None) -> None:
         import pyarrow.parquet as pq
 
         task_idx = self._index(self.tasks, ep.tasks)
@@ -1150,9 +1176,10 @@ class _Writer:
             row.update({"data/chunk_index": chunk, "data/file_index": file,
                         "dataset_from_index": self.total_frames,
                         "dataset_to_index": self.total_frames + ep.length})
-        if frames_demo is not None:
-            for vp in self.video_plans:
-                row.update(self._add_video(e, ep, frames_demo, vp, st))
+        for vp in self.video_plans:
+            src = frames_demo if vp.source == "frames" else demo_df
+            if src is not None:
+                row.update(self._add_video(e, ep, src, vp, st))
         for k, v in st.items():
             self.stats[k] = merge_stats(self.stats.get(k), v)
         self.episode_stats.append({"episode_index": e, "stats": _stats_json(st)})
@@ -1172,7 +1199,20 @@ class _Writer:
 
     def _add_video(self, e: int, ep: Episode, fdemo: pd.DataFrame, vp: _VideoPlan,
                    st: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
-        rows, rep = episode_frames(fdemo, ep, self.fps)
+        if vp.source == "table":
+            rows = ep.nearest
+            tt = fdemo["t"].to_numpy(dtype=float)
+            off = np.abs(tt[rows] - ep.src_t)
+            used = np.bincount(rows, minlength=len(tt))
+            rep = {"max_offset_s": float(off.max()) if len(off) else 0.0,
+                   "dropped": int(np.count_nonzero(used == 0)), "repeated": int(np.count_nonzero(used > 1)),
+                   "beyond_half_period": int(np.count_nonzero(off > 0.5 / self.fps + 1e-9))}
+            reader = self.table_reader
+            where = f"demonstrations, demo {ep.demo!r}, column {vp.column!r}"
+        else:
+            rows, rep = episode_frames(fdemo, ep, self.fps)
+            reader = self.reader
+            where = f"frames table, demo {ep.demo!r}, column {vp.column!r}"
         r = self._vreport[vp.key]
         r["dropped"] = int(r["dropped"]) + rep["dropped"]
         r["repeated"] = int(r["repeated"]) + rep["repeated"]
@@ -1180,9 +1220,8 @@ class _Writer:
         r["max_offset_s"] = max(float(r["max_offset_s"]), rep["max_offset_s"])
         paths = fdemo[vp.column].to_numpy(dtype=object)
         idx = fdemo[vp.index_column].to_numpy() if vp.index_column else None
-        where = f"frames table, demo {ep.demo!r}, column {vp.column!r}"
         istats = ImageStats()
-        first = self.reader.read(str(paths[rows[0]]), None if idx is None else int(idx[rows[0]]), where)
+        first = reader.read(paths[rows[0]], None if idx is None else int(idx[rows[0]]), f"{where}, row {rows[0]}")
         h, w = first.shape[:2]
         if vp.key in self._vshape and self._vshape[vp.key] != (h, w):
             raise DataError(f"{where}: frames are {w}x{h}, earlier episodes' are "
@@ -1217,7 +1256,7 @@ class _Writer:
         img = first
         for k, rrow in enumerate(rows):
             if k > 0 and rrow != prev:
-                img = self.reader.read(str(paths[rrow]), None if idx is None else int(idx[rrow]), where)
+                img = reader.read(paths[rrow], None if idx is None else int(idx[rrow]), f"{where}, row {rrow}")
                 if img.shape[:2] != (h, w):
                     raise DataError(f"{where}: frame {int(fdemo['frame'].iloc[rrow])} is "
                                     f"{img.shape[1]}x{img.shape[0]}, expected {w}x{h}")
@@ -1320,6 +1359,7 @@ class _Writer:
                     pass
                 self._videos[k] = None
         self.reader.close()
+        self.table_reader.close()
 
 
 # --- reading and checking ------------------------------------------------------

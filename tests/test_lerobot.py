@@ -776,3 +776,33 @@ def test_odd_frame_sizes_are_padded_and_recorded(tmp_path: Path):
     frames = ds.read_frames(0, "observation.images.left")
     assert frames.shape == (5, 48, 64, 3)
     np.testing.assert_allclose(frames[:, 47, :, 1].mean(), 90, atol=3)  # the padded row repeats the edge
+
+
+@pytest.mark.parametrize("images", ["embed", "dir"])
+def test_rlds_images_become_video(tmp_path: Path, sample_data: Path, images: str):
+    import cv2
+
+    from surgcli.formats.base import ReadOptions
+    from surgcli.ingest import ingest
+
+    opt = "embed" if images == "embed" else str(tmp_path / "img")
+    t = ingest([sample_data / "rlds" / "suture_sim" / "1.0.0"], format="rlds",
+               options=ReadOptions(extra={"images": opt}))
+    assert "image_image" in t.df.columns
+    export_lerobot(t, tmp_path / "ds", "3.0")
+    ds = read_lerobot(tmp_path / "ds")
+    assert ds.video_keys == ["observation.images.image"]
+    assert ds.info["features"]["observation.images.image"]["shape"] == [16, 16, 3]
+    assert ds.info["surgcli"]["video"]["keys"]["observation.images.image"]["source"] == "demonstrations table"
+    for e, (_, g) in enumerate(t.df.groupby("demo", sort=False)):
+        got = ds.read_frames(e, "observation.images.image").astype(int)
+        src = []
+        for v in g["image_image"]:
+            bgr = cv2.imdecode(np.frombuffer(v, np.uint8), cv2.IMREAD_COLOR) if isinstance(v, bytes) \
+                else cv2.imread(v, cv2.IMREAD_COLOR)
+            src.append(bgr[:, :, ::-1].astype(int))
+        for k in range(len(src)):
+            diffs = [np.abs(got[k] - s_).mean() for s_ in src]
+            assert diffs[k] < 9  # JPEG in, H.264 out, 16x16
+            assert int(np.argmin(diffs)) == k  # and it is that step's image, not a neighbour's
+
