@@ -236,12 +236,11 @@ def jigsaws_report():
     root = REPO.parent / "shared" / "data" / "jigsaws"
     if not root.is_dir():
         return None
-    sys.path.insert(0, str(REPO / "tests"))
     from surgcli.ingest import ingest
-    from tests.commands.dmp_cli_fixtures import gesture_segments
+    from surgcli.segmentation import segment
 
     t = ingest([root])
-    segs = gesture_segments(t.df)
+    segs = segment(t.df, "annotations")  # the transcribed gestures, as `surg segment --method annotations`
     lib = dmp.fit_actions(t.df, segs)
     return lib, segs
 
