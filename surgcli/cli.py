@@ -19,9 +19,11 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help texts are plain: "[--arm ARM]" is not markup
     context_settings={"help_option_names": ["-h", "--help"]},
 )
-eval_app = typer.Typer(help="Score segmentations, trials, tracking and skills.", no_args_is_help=True)
+eval_app = typer.Typer(help="Score segmentations, trials, tracking and skills.", no_args_is_help=True,
+                       rich_markup_mode=None)
 
 #: (command name, module under surgcli.commands, function) — the one list of commands.
 COMMANDS: list[tuple[str, str, str]] = [

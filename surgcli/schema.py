@@ -232,9 +232,9 @@ def validate_arrow(table: pa.Table, kind: str, source: object = "<table>") -> pa
     import pyarrow as pa
 
     names = table.column_names
-    for col, want in _REQUIRED[kind].items():
+    for col, typ in _REQUIRED[kind].items():
         if col not in names:
-            raise DataError(f"{source}: {kind} table has no column {col!r} (expected {want})")
+            raise DataError(f"{source}: {kind} table has no column {col!r} (expected {typ})")
     arrays = []
     fields = []
     for i, name in enumerate(names):

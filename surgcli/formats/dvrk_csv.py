@@ -183,7 +183,7 @@ def _time_seconds(df: Any, path: Path, spec: dict[str, Any] | None, lenient: boo
         v = _numbers(df, col, path, lenient)
         unit = "ns" if np.nanmax(np.abs(v)) > 1e14 else "s"
         return (v * 1e-9 if unit == "ns" else v), f"{col} ({unit}, inferred)"
-    col = spec.get("column")
+    col = str(spec.get("column"))
     if col not in df.columns:
         raise UsageError(f"{path}: column map names time column {col!r}, which the CSV lacks")
     unit = spec.get("unit", "s")
