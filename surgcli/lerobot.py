@@ -1152,6 +1152,13 @@ class _Writer:
     def add(self, e: int, ep: Episode, frames_demo: pd.DataFrame | None, demo_df: pd.DataFrame | None = None) -> None:
         import pyarrow.parquet as pq
 
+        fi = np.arange(ep.length)
+        drift = np.abs((fi / self.fps).astype(np.float32).astype(np.float64) - fi / self.fps)
+        if ep.length and drift.max() > TOLERANCE_S:
+            k = int(np.argmax(drift > TOLERANCE_S))
+            raise DataError(f"episode {e} (demo {ep.demo!r}) lasts {(ep.length - 1) / self.fps:.1f} s: from frame {k} "
+                            f"({k / self.fps:.1f} s) on, LeRobot's float32 timestamps cannot hold frame_index/fps "
+                            f"within {TOLERANCE_S:g} s; split the demo into shorter ones")
         task_idx = self._index(self.tasks, ep.tasks)
         sub_idx = self._index(self.subtasks, ep.subtasks) if ep.subtasks is not None else None
         tbl = _episode_table(ep, e, self.total_frames, self.fps, task_idx, sub_idx)

@@ -421,3 +421,21 @@ def test_segment_at_rest_stays_at_rest():
     moved = dmp.rollout(a, goal=[0.02, 0.02, 0.03])  # translation: the spring alone, no overshoot
     x = moved["psmr_x"].to_numpy()
     assert (np.diff(x) >= -1e-12).all() and x[-1] == pytest.approx(0.02, abs=1e-4)
+
+
+def test_object_frame_errors():
+    import pandas as pd
+
+    demos, segs = demos_table([smooth_segment(n=100)])
+    pose = {"x": 0.0, "y": 0.0, "z": 0.0, "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0}
+    two = pd.DataFrame([{"demo": "demo0", "t": 0.0, "object": o, **pose} for o in ("needle", "entry")])
+    with pytest.raises(UsageError, match="give --target LABEL=OBJECT; the table has objects entry, needle"):
+        dmp.fit_actions(demos, segs, objects=two)
+    late = pd.DataFrame([{"demo": "demo0", "t": t, "object": "needle", **pose} for t in (5.0, 6.0)])
+    with pytest.raises(DataError, match="is observed for t in \\[5.000, 6.000\\] s, not at the segment start"):
+        dmp.fit_actions(demos, segs, objects=late, targets=["G1=needle"])
+    with pytest.raises(DataError, match="has no pose of object 'needle' in demo 'demo0'"):
+        dmp.fit_actions(demos, segs, objects=two.assign(object="tool"), targets={"*": "needle"})
+    # one object and no --target: every segment uses it
+    one = two[two["object"] == "needle"]
+    assert dmp.fit_actions(demos, segs, objects=one).actions[0].target_object == "needle"

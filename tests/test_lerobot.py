@@ -806,3 +806,13 @@ def test_rlds_images_become_video(tmp_path: Path, sample_data: Path, images: str
             assert diffs[k] < 9  # JPEG in, H.264 out, 16x16
             assert int(np.argmin(diffs)) == k  # and it is that step's image, not a neighbour's
 
+
+
+def test_episode_too_long_for_float32_timestamps(tmp_path: Path):
+    ok = synthetic(lengths=(6000,), fps=3.0, setpoints=False)  # 2000 s: float32 k/3 stays within 1e-4 s
+    export_lerobot(ok, tmp_path / "ok", "3.0")
+    assert read_lerobot(tmp_path / "ok").info["total_frames"] == 6000
+    long = synthetic(lengths=(6400,), fps=3.0, setpoints=False)  # 2133 s
+    with pytest.raises(DataError, match=r"episode 0 \(demo 'demo0'\) lasts 2133.0 s: .*float32 timestamps"):
+        export_lerobot(long, tmp_path / "long", "3.0")
+    assert not (tmp_path / "long").exists()

@@ -124,3 +124,13 @@ def test_bad_files(runner, synth, tmp_path):
                               "method": ["x"]}), {"kind": "segments"}, other)
     _bad(runner, ["learn-dmp", str(demos), str(other), "-o", str(out)], 1,
          "demo 'elsewhere' is not in the demonstrations table", out)
+
+
+def test_learn_to_stdout_is_json(runner, synth):
+    import json
+
+    demos, segments = synth
+    r = runner.invoke(app, ["learn-dmp", str(demos), str(segments), "-o", "-"])
+    assert r.exit_code == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["schema"] == "surgcli.action-library" and [a["name"] for a in d["actions"]] == ["demo0/0", "demo0/1"]
