@@ -73,3 +73,16 @@ def test_sigterm_leaves_no_partial_file(tmp_path: Path):
     assert time.monotonic() - t0 < 10
     assert p.returncode == 128 + signal.SIGTERM
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_the_usual_permissions(tmp_path: Path):
+    old = os.umask(0o022)
+    try:
+        with atomic_output(tmp_path / "f") as tmp:
+            tmp.write_bytes(b"x")
+        with atomic_directory(tmp_path / "d") as tmp:
+            (tmp / "g").write_text("y")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "f").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "d").stat().st_mode & 0o777 == 0o755
