@@ -809,10 +809,10 @@ def test_rlds_images_become_video(tmp_path: Path, sample_data: Path, images: str
 
 
 def test_episode_too_long_for_float32_timestamps(tmp_path: Path):
-    ok = synthetic(lengths=(6000,), fps=3.0, setpoints=False)  # 2000 s: float32 k/3 stays within 1e-4 s
+    ok = synthetic(lengths=(14000,), fps=7.0, setpoints=False)  # 2000 s: float32 k/7 stays within 1e-4 s
     export_lerobot(ok, tmp_path / "ok", "3.0")
-    assert read_lerobot(tmp_path / "ok").info["total_frames"] == 6000
-    long = synthetic(lengths=(6400,), fps=3.0, setpoints=False)  # 2133 s
-    with pytest.raises(DataError, match=r"episode 0 \(demo 'demo0'\) lasts 2133.0 s: .*float32 timestamps"):
+    assert read_lerobot(tmp_path / "ok").info["total_frames"] == 14000
+    long = synthetic(lengths=(14700,), fps=7.0, setpoints=False)  # 2100 s; frame 14339 (2048.4 s) is off
+    with pytest.raises(DataError, match=r"episode 0 \(demo 'demo0'\) lasts 2099.9 s: from frame 14339 .*float32"):
         export_lerobot(long, tmp_path / "long", "3.0")
     assert not (tmp_path / "long").exists()
