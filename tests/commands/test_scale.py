@@ -271,3 +271,75 @@ def test_segment_keep_going_skips_a_demo_without_gripper_values(runner, jigsaws_
     run_ok(runner, ["segment", tmp_path / "good.parquet", "--method", "phases", "--gripper", "psml_jaw",
                     "-o", tmp_path / "g.parquet"])
     assert schema.read_table(tmp_path / "g.parquet").df.equals(got)
+
+
+# --- the README's cluster run, on loopback -------------------------------------------
+
+def readme_cluster_block() -> list[str]:
+    import re
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = text[text.index("### Every core, larger-than-memory data and a Dask cluster"):]
+    block = re.search(r"```bash\n(.*?)```", section, flags=re.S).group(1)
+    joined = re.sub(r"\\\n\s*", " ", block)
+    return [ln.split("  #")[0].split(" # ")[0].strip() for ln in joined.splitlines()
+            if ln.strip() and not ln.strip().startswith("#")]
+
+
+def test_the_readme_cluster_run_works_on_loopback(runner, tmp_path, sample_data):
+    """`dask scheduler` / `dask worker` (as two hosts) / `surg … --scheduler`, as the README says."""
+    import json
+    import shlex
+    import shutil
+    import subprocess
+    import time
+
+    pytest.importorskip("distributed", reason="dask.distributed is not installed (optional extra surgcli[dask])")
+    bindir = Path(sys.executable).parent
+    dask = shutil.which("dask", path=str(bindir))
+    if dask is None:
+        pytest.skip("the dask command is not installed")
+    lines = readme_cluster_block()
+    assert [ln.split()[:2] for ln in lines[:3]] == [["dask", "scheduler"], ["dask", "worker"], ["dask", "worker"]]
+    shared = tmp_path / "shared"
+    (shared / "out").mkdir(parents=True)
+    (shared / "jigsaws").symlink_to(sample_data / "jigsaws")
+    sched_file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(sched_file)], **quiet)]
+    try:
+        for _ in range(300):
+            if sched_file.exists() and sched_file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        for line in lines[1:3]:  # the two "hosts": one worker process each, on loopback
+            args = shlex.split(line)[2:]
+            args = [a for a in args if not a.startswith("tcp://")]
+            k = args.index("--nworkers")
+            args[k:k + 2] = ["--no-nanny"]  # one worker process per "host": quicker to start and stop here
+            procs.append(subprocess.Popen([dask, "worker", "--scheduler-file", str(sched_file), "--host",
+                                           "127.0.0.1", "--no-dashboard", *args], **quiet))
+        from distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        for line in lines[3:]:  # the surg commands, in this process
+            cmd = line.replace("tcp://hostA:8786", address).replace("/shared", str(shared))
+            assert cmd.startswith("surg ")
+            r = runner.invoke(app, shlex.split(cmd)[1:])
+            assert r.exit_code == 0, f"{cmd}\n{r.output[-2000:]}"
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    # the same library as a local run on the same files
+    out = shared / "out"
+    local = tmp_path / "local.json"
+    run_ok(runner, ["learn-dmp", out / "demos", out / "segments.parquet", "-o", local])
+    assert (out / "library.json").read_bytes() == local.read_bytes()
