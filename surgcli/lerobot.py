@@ -1155,9 +1155,10 @@ class _Writer:
         fi = np.arange(ep.length)
         drift = np.abs((fi / self.fps).astype(np.float32).astype(np.float64) - fi / self.fps)
         if ep.length and drift.max() > TOLERANCE_S:
-            k = int(np.argmax(drift > TOLERANCE_S))
-            raise DataError(f"episode {e} (demo {ep.demo!r}) lasts {(ep.length - 1) / self.fps:.1f} s: from frame {k} "
-                            f"({k / self.fps:.1f} s) on, LeRobot's float32 timestamps cannot hold frame_index/fps "
+            first = int(np.argmax(drift > TOLERANCE_S))
+            raise DataError(f"episode {e} (demo {ep.demo!r}) lasts {(ep.length - 1) / self.fps:.1f} s: from frame "
+                            f"{first} ({first / self.fps:.1f} s) on, LeRobot's float32 timestamps cannot hold "
+                            f"frame_index/fps "
                             f"within {TOLERANCE_S:g} s; split the demo into shorter ones")
         task_idx = self._index(self.tasks, ep.tasks)
         sub_idx = self._index(self.subtasks, ep.subtasks) if ep.subtasks is not None else None
