@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from surgcli.commands._common import echo_json, handle_errors, print_table
+from surgcli.commands._scale import jobs_option, keep_going_option, progress, scheduler_option
 
 _KEYS = ("accuracy", "edit", "f1@10", "f1@25", "f1@50", "boundary_precision", "boundary_recall", "boundary_f1")
 
@@ -16,6 +17,9 @@ def eval_segments_cli(
     json_: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     tolerance: int = typer.Option(15, "--tolerance", help="Boundary tolerance, frames (15 = 0.5 s at 30 Hz)."),
     arm: str | None = typer.Option(None, "--arm", help="Arm of PRED (and GT) to score when a table has several."),
+    jobs: int = jobs_option("demos"),
+    keep_going: bool = keep_going_option("demos"),
+    scheduler: str | None = scheduler_option(),
 ) -> None:
     """Frame accuracy, edit score, F1@{10,25,50} and boundary F1, demo by demo (docs/segmentation.md)."""
     from surgcli.evaluation.segments import evaluate_segments
@@ -23,7 +27,18 @@ def eval_segments_cli(
 
     p = read_table(pred, kind="segments")
     g = read_table(gt, kind="segments")
-    res = evaluate_segments(p.df, g.df, tolerance=tolerance, arm=arm)
+    failures: list = []
+    with progress("eval segments") as on_progress:
+        res = evaluate_segments(p.df, g.df, tolerance=tolerance, arm=arm, jobs=jobs, scheduler=scheduler,
+                                keep_going=keep_going, on_progress=on_progress, failures=failures)
+    _print(res, pred, gt, tolerance, json_)
+    if failures:
+        from surgcli.parallel import check_failures
+
+        check_failures(failures, res["demos"] + len(failures), "demos")
+
+
+def _print(res: dict, pred: str, gt: str, tolerance: int, json_: bool) -> None:
     if json_:
         echo_json(res)
         return

@@ -331,9 +331,17 @@ def _by_demo(df: pd.DataFrame, arm: str | None, source: str) -> dict[str, list[S
     return out
 
 
+def _score_pair(pair: tuple[str, Sequence[Segment], Sequence[Segment]], tolerance: int,
+                overlaps: Sequence[float]) -> tuple[dict[str, float], DemoCounts]:
+    """:func:`score_demo` of ``(demo, pred, gt)`` (a plain function for workers)."""
+    return score_demo(pair[1], pair[2], tolerance, overlaps)
+
+
 def evaluate_segments(pred: pd.DataFrame, gt: pd.DataFrame, tolerance: int = DEFAULT_TOLERANCE,
                       overlaps: Sequence[float] = OVERLAPS, arm: str | None = None,
-                      gt_arm: str | None = None) -> dict[str, Any]:
+                      gt_arm: str | None = None, jobs: int = 1, scheduler: str | None = None,
+                      keep_going: bool = False, on_progress: Any = None,
+                      failures: list[Any] | None = None) -> dict[str, Any]:
     """Compare two segments tables demo by demo.
 
     Parameters
@@ -346,6 +354,10 @@ def evaluate_segments(pred: pd.DataFrame, gt: pd.DataFrame, tolerance: int = DEF
         IoU thresholds for F1.
     arm, gt_arm : str, optional
         Which arm's segments to use when a table holds several arms.
+    jobs, scheduler, keep_going, on_progress, failures : optional
+        Score the demos in ``jobs`` processes or on a Dask scheduler
+        (:func:`surgcli.parallel.map_items`); the scores are the same. With
+        ``keep_going`` a demo that fails is left out and appended to ``failures``.
 
     Returns
     -------
@@ -384,10 +396,23 @@ def evaluate_segments(pred: pd.DataFrame, gt: pd.DataFrame, tolerance: int = DEF
                     f"{', '.join(extra[:5])}{' …' if len(extra) > 5 else ''}")
     per_demo: list[dict[str, Any]] = []
     counts: list[DemoCounts] = []
-    for d in g:
-        s, c = score_demo(p.get(d, []), g[d], tolerance, overlaps)
+    import functools
+
+    from surgcli.parallel import map_items
+
+    res = map_items(functools.partial(_score_pair, tolerance=tolerance, overlaps=overlaps),
+                    [(d, p.get(d, []), g[d]) for d in g], jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                    describe=lambda pair: f"demo {pair[0]!r}", on_progress=on_progress)
+    if failures is not None:
+        failures.extend(res.failures)
+    bad = {f.index for f in res.failures}
+    for d, (s, c) in zip([d for i, d in enumerate(g) if i not in bad], res, strict=True):
         per_demo.append({"demo": d, **s})
         counts.append(c)
+    if not per_demo:
+        from surgcli.parallel import check_failures
+
+        check_failures(res.failures, len(g), "demos", written=False)
     keys = [k for k in per_demo[0] if k != "demo"]
     out: dict[str, Any] = {k: float(np.mean([r[k] for r in per_demo])) for k in keys}
     out["micro"] = scores_from_counts(pool(counts))

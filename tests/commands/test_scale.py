@@ -343,3 +343,15 @@ def test_the_readme_cluster_run_works_on_loopback(runner, tmp_path, sample_data)
     local = tmp_path / "local.json"
     run_ok(runner, ["learn-dmp", out / "demos", out / "segments.parquet", "-o", local])
     assert (out / "library.json").read_bytes() == local.read_bytes()
+
+
+# --- eval segments ------------------------------------------------------------------
+
+def test_eval_segments_jobs_2_equals_jobs_1(runner, jigsaws_jobs1, jigsaws_segments, tmp_path):
+    run_ok(runner, ["segment", jigsaws_jobs1, "--method", "motion", "-o", tmp_path / "m.parquet"])
+    a = run_ok(runner, ["eval", "segments", tmp_path / "m.parquet", jigsaws_segments, "--json"]).stdout
+    b = run_ok(runner, ["eval", "segments", tmp_path / "m.parquet", jigsaws_segments, "--json", "-j", "2"]).stdout
+    assert a == b
+    import json
+
+    assert json.loads(b)["demos"] == 4  # the four transcribed trials
