@@ -27,7 +27,7 @@ from surgcli.vision import PRESETS, hsv_mask  # noqa: E402
 from tests import stereo_render as sr  # noqa: E402
 
 N_PAIRS = 24
-ROUNDS = 3
+ROUNDS = 5
 
 
 def make_pairs(rig: sr.Rig) -> list[tuple[bytes, bytes]]:
@@ -66,8 +66,13 @@ def rate(fn, pairs, threads: int) -> float:
             for p in pairs:
                 fn(p)
         else:
-            with ThreadPoolExecutor(threads) as ex:
-                list(ex.map(fn, pairs))
+            n = cv2.getNumThreads()
+            cv2.setNumThreads(1)  # as surgcli.stereo.triangulate_frames does for --jobs > 1
+            try:
+                with ThreadPoolExecutor(threads) as ex:
+                    list(ex.map(fn, pairs))
+            finally:
+                cv2.setNumThreads(n)
         best = max(best, len(pairs) / (time.perf_counter() - t0))
     return best
 

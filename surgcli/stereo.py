@@ -392,70 +392,94 @@ def curve_points(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, low:
     return X[front], lv, rv, pl[front]
 
 
-def _circle_conic(P: np.ndarray, centre: np.ndarray, u: np.ndarray, v: np.ndarray, r: float) -> np.ndarray:
-    """Image conic (3×3, ``xᵀ C x = 0``) of the circle ``centre + r (cos t u + sin t v)`` under ``P`` (3×4)."""
-    H = P[:, :3] @ np.column_stack([r * u, r * v, centre]) + np.outer(P[:, 3], [0.0, 0.0, 1.0])
+def _circle_conics(P: np.ndarray, centre: np.ndarray, u: np.ndarray, v: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Image conics (k, 3, 3) (``xᵀ C x = 0``) of k circles ``centre + r (cos t u + sin t v)``
+    (arrays of shape (k, 3), (k,)) under the projection ``P`` (3×4)."""
+    k = len(r)
+    B = np.empty((k, 3, 3))
+    B[:, :, 0] = u * r[:, None]
+    B[:, :, 1] = v * r[:, None]
+    B[:, :, 2] = centre
+    H = np.einsum("ij,kjl->kil", P[:, :3], B)
+    H[:, :, 2] += P[:, 3]
     Hi = np.linalg.inv(H)
-    return np.asarray(Hi.T @ np.diag([1.0, 1.0, -1.0]) @ Hi)
+    return np.asarray(np.einsum("kji,j,kjl->kil", Hi, np.array([1.0, 1.0, -1.0]), Hi))
 
 
-def _sampson(C: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    x, y = pts[:, 0], pts[:, 1]
-    a, b, c, d, e, f = C[0, 0], 2 * C[0, 1], C[1, 1], 2 * C[0, 2], 2 * C[1, 2], C[2, 2]
-    F = a * x * x + b * x * y + c * y * y + d * x + e * y + f
-    gx = 2 * a * x + b * y + d
-    gy = b * x + 2 * c * y + e
+def _sampson_batch(C: np.ndarray, D: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Signed Sampson distances (k, m) of points (design rows ``D`` (m, 6)) to conics ``C`` (k, 3, 3)."""
+    a, b, c = C[:, 0, 0], 2 * C[:, 0, 1], C[:, 1, 1]
+    d, e, f = 2 * C[:, 0, 2], 2 * C[:, 1, 2], C[:, 2, 2]
+    coef = np.stack([a, b, c, d, e, f], axis=1)  # (k, 6)
+    F = coef @ D.T
+    gx = (2 * a)[:, None] * x + b[:, None] * y + d[:, None]
+    gy = b[:, None] * x + (2 * c)[:, None] * y + e[:, None]
     return np.asarray(F / np.maximum(np.hypot(gx, gy), 1e-300))
 
 
 def refine_circle(circ: Circle3D, views: tuple[CurveView, CurveView], rect: Rectifier,
-                  max_pixels: int = 300) -> Circle3D:
+                  max_pixels: int = 300, iterations: int = 8) -> Circle3D:
     """Refine a triangulated circle against the pixels of both images.
 
     Minimises the Sampson distances of each image's curve pixels (rectified) to the
-    conic that the 3-D circle projects to, over centre, normal and radius (robust
-    soft-L1 loss at the stroke half-width). This uses every pixel on the curve,
-    including where it runs along the epipolar lines and gives no correspondences,
-    and the shape of each image of the circle, which depends on the normal.
+    conic that the 3-D circle projects to, over centre, normal and radius
+    (Gauss–Newton with a finite-difference Jacobian and Cauchy weights at the stroke
+    half-width). This uses every pixel on the curve, including where it runs along
+    the epipolar lines and gives no correspondences, and the shape of each image of
+    the circle, which depends on the normal. A result that moves far from the
+    triangulated fit is not trusted and the input is returned.
 
     Returns the refined circle (its ``residuals`` are left as they were).
     """
-    from scipy.optimize import least_squares
-
     z0 = circ.normal / np.linalg.norm(circ.normal)
     e1, e2 = circ.basis[0], circ.basis[1]
-    # projections of left-camera coordinates into the rectified images
     M = np.eye(4)
     M[:3, :3] = rect.R1
-    PL, PR = rect.P1 @ M, rect.P2 @ M
-    pix = []
+    Ps = (rect.P1 @ M, rect.P2 @ M)
+    data = []
     for v in views:
         pts = v.rect[v.ellipse.inliers]
-        step = max(1, len(pts) // max_pixels)
-        pix.append(pts[::step])
+        pts = pts[:: max(1, len(pts) // max_pixels)]
+        x, y = pts[:, 0], pts[:, 1]
+        data.append((np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)]), x, y))
     scale = max(float(np.mean([v.half_width for v in views])), 0.5) + 0.5
     c0, r0 = circ.center, circ.radius
 
-    def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        n = z0 + p[3] * e1 + p[4] * e2
-        n = n / np.linalg.norm(n)
-        u = e1 - (e1 @ n) * n
-        u /= np.linalg.norm(u)
+    def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """p (k, 6) → centres (k, 3), normals, u, v (k, 3), radii (k,)."""
+        n = z0 + p[:, 3:4] * e1 + p[:, 4:5] * e2
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        u = e1 - (n @ e1)[:, None] * n
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
         w = np.cross(n, u)
-        return c0 + p[:3] * r0, n, u, w, r0 * (1 + p[5])
+        return c0 + p[:, :3] * r0, n, u, w, r0 * (1 + p[:, 5])
 
     def residuals(p: np.ndarray) -> np.ndarray:
         c, _, u, w, r = unpack(p)
-        return np.concatenate([_sampson(_circle_conic(PL, c, u, w, r), pix[0]),
-                               _sampson(_circle_conic(PR, c, u, w, r), pix[1])])
+        return np.concatenate([_sampson_batch(_circle_conics(P, c, u, w, r), *dat) for P, dat in zip(Ps, data,
+                                                                                                        strict=True)],
+                              axis=1)
 
+    h = 1e-6
+    steps = np.vstack([np.zeros(6), h * np.eye(6)])
+    p = np.zeros(6)
     try:
-        sol = least_squares(residuals, np.zeros(6), loss="soft_l1", f_scale=scale, method="trf", max_nfev=40)
-    except (np.linalg.LinAlgError, ValueError):
+        for _ in range(iterations):
+            R = residuals(p[None] + steps)  # (7, m)
+            r_ = R[0]
+            J = (R[1:] - r_).T / h  # (m, 6)
+            w = 1.0 / (1.0 + (r_ / scale) ** 2)  # Cauchy weights
+            A = J.T @ (J * w[:, None])
+            g = J.T @ (w * r_)
+            dp = -np.linalg.solve(A + 1e-9 * np.diag(np.diag(A) + 1e-12), g)
+            p = p + dp
+            if np.abs(dp).max() < 1e-7:
+                break
+    except np.linalg.LinAlgError:
         return circ
-    if not np.all(np.isfinite(sol.x)):
+    if not np.all(np.isfinite(p)):
         return circ
-    c, n, u, w, r = unpack(sol.x)
+    c, n, u, w, r = (a[0] for a in unpack(p[None]))
     # a refinement that moves far from the triangulated fit is not trusted
     if np.linalg.norm(c - c0) > 0.5 * r0 or abs(r - r0) > 0.25 * r0 or float(abs(n @ z0)) < np.cos(np.radians(20)):
         return circ
@@ -1021,7 +1045,12 @@ def triangulate_frames(frames: Iterable[StereoFrame], calib: StereoCalibration, 
     else:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(max_workers=jobs) as ex:
+        import cv2
+
+        cv_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)  # one OpenCV thread per worker: no oversubscription
+        ex = ThreadPoolExecutor(max_workers=jobs)
+        try:
             pending: list[Any] = []
             for f in it:
                 pending.append(ex.submit(process_frame, f, rect, opts))
@@ -1037,6 +1066,9 @@ def triangulate_frames(frames: Iterable[StereoFrame], calib: StereoCalibration, 
                 if why:
                     failed += 1
                     first_reason = first_reason or why
+        finally:
+            ex.shutdown(wait=True, cancel_futures=True)
+            cv2.setNumThreads(cv_threads)
     if not rows:
         raise DataError("no stereo frames to triangulate")
     if failed:
