@@ -811,6 +811,8 @@ def _load(source: Any, kind: str) -> Table:
         if source.kind != kind:
             raise UsageError(f"expected a {kind} table, got {source.kind}")
         return source
+    if str(source) == "-":
+        return read_table("-", kind=kind)
     p = Path(source)
     if not p.exists():
         raise UsageError(f"{p}: no such file")
@@ -818,6 +820,8 @@ def _load(source: Any, kind: str) -> Table:
 
 
 def _check_output(output: Path) -> None:
+    if str(output) == "-":
+        raise UsageError("-o -: a LeRobot dataset is a folder and cannot go to standard output; give -o DIR")
     if output.exists():
         if not output.is_dir():
             raise UsageError(f"{output}: exists and is a file; a LeRobot dataset is a folder")

@@ -118,3 +118,14 @@ def test_null_values_exit_1(runner, tmp_path: Path):
     assert r.exit_code == 1
     _one_error(r, "demo 'd0' row 5 (frame 5): observation.state column 'psm1_x' is nan")
     assert not (tmp_path / "ds").exists()
+
+
+def test_stdin_source_and_stdout_output(runner, tmp_path: Path):
+    demos = _demos(tmp_path / "demos.parquet")
+    r = runner.invoke(app, ["export", "-", "--format", "lerobot-v3.0", "-o", str(tmp_path / "ds")],
+                      input=demos.read_bytes())
+    assert r.exit_code == 0, r.stderr
+    assert read_lerobot(tmp_path / "ds").info["total_frames"] == 30
+    r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v3.0", "-o", "-"])
+    assert r.exit_code == 2
+    _one_error(r, "cannot go to standard output")
