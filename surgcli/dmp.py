@@ -399,8 +399,8 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
     eta = angular_rate(q, h)
     deta = np.gradient(eta, h, axis=1, edge_order=2)
     f_rot = deta - g.alpha * (g.beta * e - eta)
-    f_all = np.concatenate([f_lin, f_rot], axis=-1)  # (S, N, 7)
     p, phi = _design(n, n_basis, g, mu)  # (n_basis, 2N), (N,)
+    p_rep, p_frc = p[:, :n], p[:, n:] * (mu / (g.alpha * g.beta))
     # reproduction residual targets: the demo minus the free response from its start at rest.
     # Orientation: eps = -e obeys eps' = eta + nl with nl = (Jr(e)^-1 - I) eta, hence
     # eps'' = -alpha beta eps - alpha eps' + f + (alpha nl + nl'): the linear system of z with a
@@ -408,11 +408,13 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
     nl = _jr_inv_minus_identity(e, eta)
     extra = g.alpha * nl + np.gradient(nl, h, axis=1, edge_order=2)  # (S, N, 3)
     resp, _ = _responses(n, extra.transpose(1, 0, 2).reshape(n, -1), g)
-    x = np.concatenate([z, -e], axis=-1)  # (S, N, 7)
-    r_all = x - phi[None, :, None] * x[:, :1, :]
-    r_all[..., 4:] -= resp.reshape(n, s_count, 3).transpose(1, 0, 2)
-    rhs = np.concatenate([r_all, (mu / (g.alpha * g.beta)) * f_all], axis=1)  # (S, 2N, 7)
-    w = (p @ rhs.transpose(1, 0, 2).reshape(2 * n, -1)).reshape(n_basis, s_count, 7).transpose(1, 0, 2)
+    r_lin = z - phi[None, :, None] * z[:, :1, :]
+    r_rot = phi[None, :, None] * e[:, :1, :] - e - resp.reshape(n, s_count, 3).transpose(1, 0, 2)
+
+    def solve(r: FloatArray, f: FloatArray) -> FloatArray:  # (S, N, D) -> (S, n_basis, D)
+        return (np.tensordot(r, p_rep, axes=([1], [1])) + np.tensordot(f, p_frc, axes=([1], [1]))).transpose(0, 2, 1)
+
+    w = np.concatenate([solve(r_lin, f_lin), solve(r_rot, f_rot)], axis=-1)
     return BatchFit(w_lin=np.ascontiguousarray(w[..., :4]), w_rot=np.ascontiguousarray(w[..., 4:]),
                     start_lin=lin[:, 0].copy(), goal_lin=goal.copy(), start_q=q[:, 0].copy(),
                     goal_q=gq.copy())
