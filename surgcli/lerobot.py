@@ -31,7 +31,7 @@ import logging
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -271,7 +271,6 @@ class Episode:
     tasks: np.ndarray
     subtasks: np.ndarray | None
     max_deviation_s: float
-    notes: list[str] = field(default_factory=list)
     resampled: bool = False
 
     @property
@@ -385,7 +384,6 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
         An irregular clock without ``resample``, or a null state/action value.
     """
     t = df["t"].to_numpy(dtype=float)
-    notes: list[str] = []
     if resample and regular_clock(t, fps)[1] is None:
         resample = False  # already on the requested clock: keep the samples as they are
     if resample:
@@ -405,8 +403,8 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
         needed = list(dict.fromkeys(state + [s["from"] for s in plan.sources if "ref" not in s]))
         vals = {c: df[c].to_numpy(dtype=float) for c in needed}
     st = np.column_stack([vals[c] for c in state]) if state else np.zeros((len(grid), 0))
-    act = _action_matrix(st, vals, plan)
-    for name, m, cols in ((STATE_KEY, st, state), (ACTION_KEY, act, plan.names)):
+
+    def finite(name: str, m: np.ndarray, cols: list[str]) -> None:
         bad = np.argwhere(~np.isfinite(m))
         if bad.size:
             r, c = (int(x) for x in bad[0])
@@ -414,6 +412,10 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
             raise DataError(f"{source}: demo {demo!r} row {row} (frame {int(df['frame'].iloc[row])}): "
                             f"{name} column {cols[c]!r} is {m[r, c]} (expected a finite number); "
                             f"choose other columns with --state/--action")
+
+    finite(STATE_KEY, st, state)
+    act = _action_matrix(st, vals, plan)
+    finite(ACTION_KEY, act, plan.names)
     if "instruction" in df.columns:
         ins = df["instruction"].to_numpy(dtype=object)[near]
         tasks = np.array([s if isinstance(s, str) and s else task_of_demo for s in ins], dtype=object)
@@ -426,7 +428,7 @@ def build_episode(df: pd.DataFrame, demo: str, state: list[str], plan: ActionPla
     stamp0 = int(df["stamp_ns"].iloc[0]) if "stamp_ns" in df.columns and df["stamp_ns"].notna().iloc[0] else None
     return Episode(demo=demo, n_src=len(df), t0=float(t[0]), stamp_ns0=stamp0, src_t=grid, nearest=near,
                    state=st, action=act, extra=extra, tasks=tasks,
-                   subtasks=None if seg_rows is None else seg_rows[near], max_deviation_s=max_dev, notes=notes,
+                   subtasks=None if seg_rows is None else seg_rows[near], max_deviation_s=max_dev,
                    resampled=resample)
 
 

@@ -256,6 +256,10 @@ def test_null_state_is_refused(tmp_path: Path):
     tbl.df.loc[4, "psm1_jaw"] = np.nan
     with pytest.raises(DataError, match=r"row 4 \(frame 4\).*'psm1_jaw'"):
         export_lerobot(tbl, tmp_path / "x", "3.0")
+    tbl.df.loc[4, "psm1_jaw"] = 0.0
+    tbl.df.loc[6, "psm1_qz"] = np.nan
+    with pytest.raises(DataError, match=r"row 6 \(frame 6\): observation.state column 'psm1_qz'"):
+        export_lerobot(tbl, tmp_path / "x", "3.0", action="delta")
     assert not (tmp_path / "x").exists()
 
 
