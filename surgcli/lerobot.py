@@ -147,16 +147,17 @@ def plan_action(df: pd.DataFrame, state: list[str], action: str | None, state_ki
     Parameters
     ----------
     action : str or None
-        ``None`` (default: RLDS ``action_k``; else setpoint where recorded, the
-        next state elsewhere), ``setpoint``, ``next-state``, ``delta`` or
-        comma-separated columns.
+        ``None`` (default: the table's ``action_k`` columns where it has them
+        (RLDS); else the setpoint where recorded, the next state elsewhere),
+        ``setpoint``, ``next-state``, ``delta`` or comma-separated columns.
     """
     cols = list(df.columns)
-    if action is None and state_kind == "rlds":
+    if action is None:
         acts = sorted((c for c in cols if c.startswith("action_") and c[7:].isdigit()), key=lambda c: int(c[7:]))
-        if acts:
+        if acts:  # a policy dataset (RLDS) brings its own actions
             return ActionPlan("columns", acts, [{"name": c, "from": c} for c in acts])
-        action = "next-state"
+        if state_kind == "rlds":
+            action = "next-state"
     if action in (None, "setpoint"):
         names: list[str] = []
         sources: list[dict[str, Any]] = []
