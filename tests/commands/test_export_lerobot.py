@@ -129,3 +129,23 @@ def test_stdin_source_and_stdout_output(runner, tmp_path: Path):
     r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v3.0", "-o", "-"])
     assert r.exit_code == 2
     _one_error(r, "cannot go to standard output")
+
+
+def test_frames_and_keyframe_interval(runner, tmp_path: Path, sample_data: Path):
+    import av
+
+    demos, frames = tmp_path / "demos.parquet", tmp_path / "frames.parquet"
+    assert runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(demos)]).exit_code == 0
+    r = runner.invoke(app, ["ingest", str(sample_data / "lerobot" / "video"), "--format", "stereo-video",
+                            "-o", str(frames)])
+    assert r.exit_code == 0, r.stderr
+    out = tmp_path / "ds"
+    r = runner.invoke(app, ["export", str(demos), "--format", "lerobot-v2.1", "--frames", str(frames),
+                            "--keyframe-interval", "10", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    assert "video observation.images.left, observation.images.right" in r.stderr
+    ds = read_lerobot(out)
+    assert ds.info["surgcli"]["video"]["keyframe_interval"] == 10
+    with av.open(str(ds.video_path(2, "observation.images.right"))) as c:
+        keys = [f.key_frame for f in c.decode(video=0)]
+    assert len(keys) == 300 and np.flatnonzero(keys).tolist() == list(range(0, 300, 10))
