@@ -7,6 +7,9 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from surgcli import dmp, library
 from surgcli.errors import DataError, UsageError
@@ -144,3 +147,29 @@ def test_not_json_and_not_a_library_parquet(tmp_path):
     with pytest.raises(DataError, match="not an action library"):
         library.read_library(tmp_path / "demos.parquet")
     assert not _is_library(str(tmp_path / "demos.parquet"))
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(1, 8), wp=st.data(), tau=st.floats(1e-6, 1e6), name=st.text(min_size=1, max_size=20))
+def test_property_round_trip_is_bit_exact(lib, tmp_path, n, wp, tau, name):
+    a = library.ActionDescriptor(
+        name=name, label="G1", arm="psmr", tau=tau, n_basis=n,
+        start_position=wp.draw(arrays(np.float64, (3,), elements=finite)),
+        start_orientation=np.array([0.0, 0.0, 0.0, 1.0]), start_gripper=wp.draw(finite),
+        goal_position=wp.draw(arrays(np.float64, (3,), elements=finite)),
+        goal_orientation=np.array([-0.0, 0.0, 1.0, 0.0]), goal_gripper=None,
+        weights_position=wp.draw(arrays(np.float64, (n, 3), elements=finite)),
+        weights_orientation=wp.draw(arrays(np.float64, (n, 3), elements=finite)),
+        weights_gripper=wp.draw(arrays(np.float64, (n, 1), elements=finite)),
+        source={"demo": "d", "start": 0, "stop": 10, "samples": 10}, fit={"position_p95_m": wp.draw(finite)})
+    one = library.Library(actions=[a], dmp=lib.dmp)
+    j, p, j2 = tmp_path / "p.json", tmp_path / "p.parquet", tmp_path / "p2.json"
+    library.write_library(one, j)
+    library.convert_library(j, p)
+    library.convert_library(p, j2)
+    assert j.read_bytes() == j2.read_bytes()
+    _same(one, library.read_library(p))
+    assert np.signbit(library.read_library(p).actions[0].goal_orientation[0])  # -0.0 survives
