@@ -644,6 +644,31 @@ def test_jigsaws_trial_with_gestures_and_video_pair(tmp_path: Path, d005, versio
         assert rep["max_offset_s"] < 1e-4  # the AVI runs at 30.00003 Hz
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_jigsaws_whole_trials_with_gestures(tmp_path: Path, shared_data: Path, version: str):
+    from surgcli.formats.jigsaws import GESTURES
+    from surgcli.ingest import ingest
+    from surgcli.segmentation import segment
+
+    root = shared_data / "jigsaws" / "Suturing"
+    if not root.is_dir():
+        pytest.skip(f"{root} is absent")
+    t = ingest([root])
+    seg = Table(df=segment(t.df, "annotations"), meta=new_metadata("segments"))
+    export_lerobot(t, tmp_path / "ds", version, segments=seg)
+    ds = read_lerobot(tmp_path / "ds")
+    assert [e["demo"] for e in ds.info["surgcli"]["episodes"]] == ["Suturing_B002", "Suturing_D005", "Suturing_H002"]
+    assert [e["length"] for e in ds.episodes] == [3445, 1779, 1493]  # SOURCE.md row counts
+    names = ds.info["features"]["observation.state"]["names"]
+    np.testing.assert_array_equal(ds.column("observation.state"), t.df[names].to_numpy(np.float32))
+    got = np.array(ds.subtasks, dtype=object)[ds.column("subtask_index")]
+    want = np.array([GESTURES[g] if isinstance(g, str) else UNLABELLED for g in t.df["gesture"]], dtype=object)
+    np.testing.assert_array_equal(got, want)
+    h002 = ds.episode(2)
+    assert set(got[h002]) == {UNLABELLED}  # H002 has no transcription
+    assert ds.info["fps"] == 30 and ds.info["total_frames"] == 6717
+
+
 @pytest.fixture(scope="module")
 def bag_table(shared_data: Path) -> Table:
     from surgcli.ingest import ingest
