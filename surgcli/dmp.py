@@ -42,7 +42,7 @@ from __future__ import annotations
 import logging
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -1141,7 +1141,7 @@ def _default_dt(action: ActionDescriptor) -> float:
     return min(0.01, action.tau / 100.0)
 
 
-def _frame_df(arm: str, name: str, label: str, parts: Sequence[dict[str, FloatArray]]) -> pd.DataFrame:
+def _frame_df(arm: str, name: str, parts: Sequence[dict[str, Any]]) -> pd.DataFrame:
     import pandas as pd
 
     t = np.concatenate([p["t"] for p in parts])
@@ -1202,7 +1202,7 @@ def rollout(action: ActionDescriptor, start: Sequence[float] | None = None, goal
                  _pose(frame, (7,), "--frame"), dt or _default_dt(action), duration, keep_speed, g)
     part = _run(plan, g)
     part["label"] = action.label  # type: ignore[assignment]
-    return _frame_df(action.arm, action.name, action.label, [part])
+    return _frame_df(action.arm, action.name, [part])
 
 
 def rollout_sequence(actions: Sequence[ActionDescriptor], start: Sequence[float] | None = None,
@@ -1266,7 +1266,7 @@ def rollout_sequence(actions: Sequence[ActionDescriptor], start: Sequence[float]
         part["label"] = a.label  # type: ignore[assignment]
         parts.append(part)
         cur = end
-    return _frame_df(actions[0].arm, "+".join(a.name for a in actions), "", parts)
+    return _frame_df(actions[0].arm, "+".join(a.name for a in actions), parts)
 
 
 def rollout_file(library: str | os.PathLike[str], output: str | os.PathLike[str], action: str | None = None,
@@ -1306,30 +1306,3 @@ def rollout_file(library: str | os.PathLike[str], output: str | os.PathLike[str]
                         demos={str(df["demo"].iloc[0]): {"actions": names}})
     write_table(df, meta, output)
     return df
-
-
-def reproduce(actions: Iterable[ActionDescriptor], gains: Gains | None = None) -> list[BatchRollout]:
-    """Roll out many actions at their own start, goal and demonstrated timing, batched by length.
-
-    Returns one single-action :class:`BatchRollout` per action (in the action's
-    reference frame), in order.
-    """
-    acts = list(actions)
-    out: list[BatchRollout | None] = [None] * len(acts)
-    groups: dict[tuple[int, int], list[int]] = {}
-    for i, a in enumerate(acts):
-        n = int(a.source.get("samples") or 101)
-        groups.setdefault((n, a.n_basis), []).append(i)
-    for (n, nb), idx in groups.items():
-        wl = np.stack([np.concatenate([acts[i].weights_position, acts[i].weights_gripper
-                                       if acts[i].weights_gripper is not None else np.zeros((nb, 1))], 1)
-                       for i in idx])
-        wr = np.stack([acts[i].weights_orientation for i in idx])
-        sl = np.stack([np.append(acts[i].start_position, acts[i].start_gripper or 0.0) for i in idx])
-        gl = np.stack([np.append(acts[i].goal_position, acts[i].goal_gripper or 0.0) for i in idx])
-        sq = np.stack([acts[i].start_orientation for i in idx])
-        gq = np.stack([acts[i].goal_orientation for i in idx])
-        r = rollout_batch(wl, wr, sl, gl, sq, gq, n - 1, gains)
-        for j, i in enumerate(idx):
-            out[i] = BatchRollout(r.lin[j:j + 1], r.dlin[j:j + 1], r.quat[j:j + 1], r.eta[j:j + 1])
-    return [o for o in out if o is not None]
