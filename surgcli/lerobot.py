@@ -30,7 +30,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -863,6 +863,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                    frames: Any = None, fps: float | None = None, state: str | Sequence[str] | None = None,
                    action: str | None = None, robot_type: str | None = None,
                    keyframe_interval: int | None = None, *, codec: str = "h264",
+                   on_episode: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
                    chunks_size: int = DEFAULT_CHUNK_SIZE,
                    data_files_size_in_mb: float = DEFAULT_DATA_FILE_SIZE_IN_MB,
                    video_files_size_in_mb: float = DEFAULT_VIDEO_FILE_SIZE_IN_MB) -> ExportReport:
@@ -901,6 +902,9 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         ``h264`` (default), ``av1`` or ``hevc``.
     chunks_size, data_files_size_in_mb, video_files_size_in_mb
         LeRobot's file limits (files per chunk folder; v3.0 file sizes, MB).
+    on_episode : callable, optional
+        ``on_episode(items, total)`` wraps the iterator over episodes (the CLI's
+        progress bar).
 
     Returns
     -------
@@ -1004,7 +1008,10 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         writer = _Writer(tmp, ver, rate, chunks_size, data_files_size_in_mb, video_files_size_in_mb,
                          video_plans, codec, gop, frames_base, table_base)
         try:
-            for e, (demo, ddf) in enumerate(demos):
+            items: Iterable[Any] = enumerate(demos)
+            if on_episode is not None:
+                items = on_episode(items, len(demos))
+            for e, (demo, ddf) in items:
                 dm = demos_meta.get(demo) or {}
                 task_of_demo = str(dm.get("task") or DEFAULT_TASK)
                 seg_rows = None

@@ -36,10 +36,12 @@ def export_cli(
         library.convert_library(source, output)  # type: ignore[attr-defined]
         return
     if format in ("lerobot-v2.1", "lerobot-v3.0"):
-        from surgcli import lerobot  # type: ignore[attr-defined]
+        from surgcli import lerobot
+        from surgcli.commands._common import track
 
-        lerobot.export_lerobot(  # type: ignore[attr-defined]
+        lerobot.export_lerobot(
             source, output, version=format.split("-v")[1], segments=segments, frames=frames, fps=fps,
-            state=state, action=action, robot_type=robot_type, keyframe_interval=keyframe_interval)
+            state=state, action=action, robot_type=robot_type, keyframe_interval=keyframe_interval,
+            on_episode=lambda items, n: track(items, n, "episodes"))
         return
     raise UsageError(f"--format: expected lerobot-v2.1, lerobot-v3.0, json or parquet, got {format!r}")
