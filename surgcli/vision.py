@@ -325,7 +325,8 @@ def _is_ellipse(coef: np.ndarray, max_axis: float) -> np.ndarray:
 
 
 def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, seed: int = 0,
-                   max_points: int = 2500, max_axis: float = 1e4, max_score: int = 600) -> Ellipse | None:
+                   max_points: int = 2500, max_axis: float = 1e4, max_score: int = 600,
+                   confidence: float = 0.9999, batch: int = 40) -> Ellipse | None:
     """RANSAC ellipse: 5-point conics scored by the Sampson distance (MSAC), then refined.
 
     Parameters
@@ -335,7 +336,8 @@ def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, see
     threshold : float
         Inlier distance from the curve, pixels (about half the stroke width plus a margin).
     iterations : int
-        Random 5-point samples.
+        Most random 5-point samples; fewer when the best model's inlier fraction
+        shows that ``confidence`` is reached (drawn in batches of ``batch``).
     seed : int
         For a repeatable answer.
     max_points : int
@@ -357,29 +359,39 @@ def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, see
     mu, s = _normaliser(pts)
     pn = (pts - mu) * s
     sub = pn[rng.permutation(n)] if n <= max_points else pn[rng.choice(n, max_points, replace=False)]
-    samples = rng.integers(0, len(sub), size=(iterations, 5))
-    srt = np.sort(samples, axis=1)
-    samples = samples[(np.diff(srt, axis=1) > 0).all(axis=1)]
-    if len(samples) == 0:
-        return None
-    A = _design(sub[samples])  # (it, 5, 6)
-    _, _, vt = np.linalg.svd(A)
-    coef_n = vt[:, -1, :]
-    coef = _denormalise(coef_n, mu, s)
-    good = _is_ellipse(coef, max_axis)
-    if not good.any():
-        return None
-    coef = coef[good]
     score_pts = sub[: max_score]
     subpx = score_pts / s + mu
     x, y = subpx[:, 0], subpx[:, 1]
     D = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=0)  # (6, m)
-    F = coef @ D
-    gx = coef[:, 0:1] * (2 * x) + coef[:, 1:2] * y + coef[:, 3:4]
-    gy = coef[:, 1:2] * x + coef[:, 2:3] * (2 * y) + coef[:, 4:5]
-    dist2 = F * F / np.maximum(gx * gx + gy * gy, 1e-24)
-    cost = np.minimum(dist2, threshold * threshold)
-    best = coef[int(np.argmin(cost.sum(axis=1)))]
+    thr2 = threshold * threshold
+    best, best_cost, done, needed = None, np.inf, 0, iterations
+    while done < min(needed, iterations):
+        k = min(batch, iterations - done)
+        done += k
+        samples = rng.integers(0, len(sub), size=(k, 5))
+        srt = np.sort(samples, axis=1)
+        samples = samples[(np.diff(srt, axis=1) > 0).all(axis=1)]
+        if len(samples) == 0:
+            continue
+        _, _, vt = np.linalg.svd(_design(sub[samples]))  # (k, 5, 6)
+        coef = _denormalise(vt[:, -1, :], mu, s)
+        coef = coef[_is_ellipse(coef, max_axis)]
+        if len(coef) == 0:
+            continue
+        F = coef @ D
+        gx = coef[:, 0:1] * (2 * x) + coef[:, 1:2] * y + coef[:, 3:4]
+        gy = coef[:, 1:2] * x + coef[:, 2:3] * (2 * y) + coef[:, 4:5]
+        dist2 = F * F / np.maximum(gx * gx + gy * gy, 1e-24)
+        cost = np.minimum(dist2, thr2).sum(axis=1)
+        j = int(np.argmin(cost))
+        if cost[j] < best_cost:
+            best, best_cost = coef[j], float(cost[j])
+            w = float(np.mean(dist2[j] < thr2))  # inlier fraction: how many samples are enough
+            p_clean = w**5
+            needed = iterations if p_clean <= 1e-9 else int(np.ceil(np.log(1 - confidence) /
+                                                                   np.log(max(1 - p_clean, 1e-12))))
+    if best is None:
+        return None
     # refine: least squares on the inliers, a few rounds
     for _ in range(3):
         inl = sampson_distance(best, pts) < threshold
