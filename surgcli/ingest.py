@@ -205,7 +205,7 @@ class IngestReport:
 
 def ingest_to(sources: Sequence[str | Path], output: str | Path, format: str | None = None,
               options: ReadOptions | None = None, jobs: int = 1, scheduler: str | None = None,
-              keep_going: bool = False, on_progress: Callable[[int, int], None] | None = None) -> IngestReport:
+              keep_going: bool = False, on_progress: Callable[[int, int | None], None] | None = None) -> IngestReport:
     """Read ``sources`` and write the demonstrations table to ``output`` item by item.
 
     Memory holds only the items in flight (one with ``jobs=1``), never the

@@ -178,8 +178,8 @@ def _replay(records: list[tuple[int, str]]) -> None:
 class _Driver:
     """Shared bookkeeping: ordered results, failures, progress."""
 
-    def __init__(self, total: int, keep_going: bool, describe: Callable[[Any], str],
-                 on_progress: Callable[[int, int], None] | None, failures: list[Failure]) -> None:
+    def __init__(self, total: int | None, keep_going: bool, describe: Callable[[Any], str],
+                 on_progress: Callable[[int, int | None], None] | None, failures: list[Failure]) -> None:
         self.total = total
         self.keep_going = keep_going
         self.describe = describe
@@ -212,7 +212,7 @@ def _describe(describe: Callable[[Any], str], item: Any, index: int) -> str:
 
 def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
                keep_going: bool = False, describe: Callable[[T], str] = str,
-               on_progress: Callable[[int, int], None] | None = None,
+               on_progress: Callable[[int, int | None], None] | None = None,
                failures: list[Failure] | None = None, window: int | None = None) -> Iterator[R]:
     """Apply ``fn`` to each item and yield the results in input order, lazily.
 
@@ -224,7 +224,9 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
     fn : callable
         ``fn(item) -> result``; picklable when run in workers.
     items : iterable
-        The work items (a list is best: its length gives the progress total).
+        The work items. An iterator is consumed lazily (at most ``window``
+        items ahead), so items can be made on the fly; a sized one gives the
+        progress total.
     jobs : int
         Worker processes; 1 runs in this process, 0 uses every core. Ignored
         with a scheduler.
@@ -249,21 +251,22 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
         Bad ``jobs``; a scheduler without Dask installed ("install
         surgcli[dask]"), or one that cannot be reached.
     """
-    seq = items if isinstance(items, list | tuple) else list(items)
+    total = len(items) if hasattr(items, "__len__") else None  # type: ignore[arg-type]
     n = resolve_jobs(jobs)
     address = resolve_scheduler(scheduler)
-    driver = _Driver(len(seq), keep_going, describe, on_progress, failures if failures is not None else [])
+    driver = _Driver(total, keep_going, describe, on_progress, failures if failures is not None else [])
     if address is not None:
-        yield from _run_dask(fn, seq, address, driver, window)
-    elif n == 1 or len(seq) <= 1:
-        yield from _run_serial(fn, seq, driver)
+        yield from _run_futures(fn, items, _DaskSubmitter(address), driver, window)
+    elif n == 1 or (total is not None and total <= 1):
+        yield from _run_serial(fn, items, driver)
     else:
-        yield from _run_pool(fn, seq, min(n, len(seq)), driver, window)
+        workers = n if total is None else min(n, total)
+        yield from _run_futures(fn, items, _PoolSubmitter(workers), driver, window)
 
 
 def map_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
               keep_going: bool = False, describe: Callable[[T], str] = str,
-              on_progress: Callable[[int, int], None] | None = None) -> Results[R]:
+              on_progress: Callable[[int, int | None], None] | None = None) -> Results[R]:
     """Apply ``fn`` to each item; return the results in input order.
 
     See :func:`imap_items` for the parameters. With ``keep_going`` the failed
@@ -277,8 +280,8 @@ def map_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, sc
     return Results(values, failures, total=len(seq))
 
 
-def _run_serial(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], driver: _Driver) -> Iterator[R]:
-    for i, item in enumerate(seq):
+def _run_serial(fn: Callable[[T], R], items: Iterable[T], driver: _Driver) -> Iterator[R]:
+    for i, item in enumerate(items):
         try:
             with one_blas_thread():
                 result = fn(item)
@@ -303,40 +306,111 @@ def _pool_context() -> Any:
     return ctx
 
 
-def _run_pool(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], workers: int, driver: _Driver,
-              window: int | None) -> Iterator[R]:
-    from concurrent.futures import Future, ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
+class _PoolSubmitter:
+    """Local worker processes."""
 
-    limit = window or max(4, 2 * workers)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
-    pending: deque[tuple[int, Future[Any]]] = deque()
+    def __init__(self, workers: int) -> None:
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = workers
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+
+    def slots(self) -> int:
+        return self.workers
+
+    def submit(self, fn: Any, item: Any, index: int) -> Any:
+        return self.pool.submit(run_captured, fn, item)
+
+    def result(self, fut: Any) -> Any:
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return fut.result()
+        except BrokenProcessPool:
+            raise _WorkerDied() from None
+
+    def release(self, fut: Any) -> None:
+        return None
+
+    def close(self, pending: list[Any]) -> None:
+        for f in pending:
+            f.cancel()
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskSubmitter:
+    """The workers of a ``dask.distributed`` scheduler."""
+
+    def __init__(self, address: str) -> None:
+        import uuid
+
+        self.client = connect(address)
+        self.run = uuid.uuid4().hex[:12]
+
+    def slots(self) -> int:
+        return int(sum(self.client.nthreads().values()) or 1)
+
+    def submit(self, fn: Any, item: Any, index: int) -> Any:
+        return self.client.submit(run_captured, fn, item, pure=False, key=f"surg-{self.run}-{index}")
+
+    def result(self, fut: Any) -> Any:
+        return fut.result()
+
+    def release(self, fut: Any) -> None:
+        fut.release()
+
+    def close(self, pending: list[Any]) -> None:
+        try:
+            if pending:
+                self.client.cancel(pending)
+        finally:
+            self.client.close()
+
+
+class _WorkerDied(Exception):
+    pass
+
+
+def _run_futures(fn: Callable[[T], R], items: Iterable[T], sub: Any, driver: _Driver,
+                 window: int | None) -> Iterator[R]:
+    """Submit items lazily, at most ``window`` in flight; yield results in input order."""
+    pending: deque[tuple[int, Any, Any]] = deque()
+    source = iter(enumerate(items))
+    exhausted = False
     finished = 0
-    nxt = 0
     try:
-        while pending or nxt < len(seq):
-            while nxt < len(seq) and len(pending) < limit:
-                pending.append((nxt, pool.submit(run_captured, fn, seq[nxt])))
-                nxt += 1
-            i, fut = pending.popleft()
+        limit = window or max(4, 2 * sub.slots())
+        while True:
+            while not exhausted and len(pending) < limit:
+                try:
+                    i, item = next(source)
+                except StopIteration:
+                    exhausted = True
+                    break
+                pending.append((i, item, sub.submit(fn, item, i)))
+            if not pending:
+                break
+            i, item, fut = pending.popleft()
             try:
-                result, records = fut.result()
-            except BrokenProcessPool:
-                raise DataError(f"{_describe(driver.describe, seq[i], i)}: a worker process died "
+                result, records = sub.result(fut)
+            except _WorkerDied:
+                raise DataError(f"{_describe(driver.describe, item, i)}: a worker process died "
                                 "(out of memory, or killed); rerun with fewer --jobs") from None
+            except (KeyboardInterrupt, SystemExit):
+                raise
             except BaseException as exc:
                 finished += 1
-                driver.failed(i, seq[i], exc)
-                driver.progress(finished + sum(f.done() for _, f in pending))
+                sub.release(fut)
+                driver.failed(i, item, exc)
+                driver.progress(finished + sum(f.done() for _, _, f in pending))
                 continue
+            sub.release(fut)
             finished += 1
             _replay(records)
-            driver.progress(finished + sum(f.done() for _, f in pending))
+            driver.progress(finished + sum(f.done() for _, _, f in pending))
             yield result
     finally:
-        for _, f in pending:
-            f.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+        sub.close([f for _, _, f in pending])
 
 
 def connect(address: str) -> Any:
@@ -360,42 +434,3 @@ def connect(address: str) -> Any:
                          f"({' '.join(str(exc).split()) or type(exc).__name__})") from None
 
 
-def _run_dask(fn: Callable[[T], R], seq: list[T] | tuple[T, ...], address: str, driver: _Driver,
-              window: int | None) -> Iterator[R]:
-    import uuid
-
-    client = connect(address)
-    try:
-        threads = sum(client.nthreads().values()) or 1
-        limit = window or max(8, 2 * threads)
-        run = uuid.uuid4().hex[:12]
-        pending: deque[tuple[int, Any]] = deque()
-        finished = 0
-        nxt = 0
-        try:
-            while pending or nxt < len(seq):
-                while nxt < len(seq) and len(pending) < limit:
-                    pending.append((nxt, client.submit(run_captured, fn, seq[nxt], pure=False,
-                                                       key=f"surg-{run}-{nxt}")))
-                    nxt += 1
-                i, fut = pending.popleft()
-                try:
-                    result, records = fut.result()
-                except BaseException as exc:
-                    if isinstance(exc, KeyboardInterrupt | SystemExit):
-                        raise
-                    finished += 1
-                    fut.release()
-                    driver.failed(i, seq[i], exc)
-                    driver.progress(finished + sum(f.done() for _, f in pending))
-                    continue
-                fut.release()
-                finished += 1
-                _replay(records)
-                driver.progress(finished + sum(f.done() for _, f in pending))
-                yield result
-        finally:
-            if pending:
-                client.cancel([f for _, f in pending])
-    finally:
-        client.close()

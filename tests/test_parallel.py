@@ -185,3 +185,22 @@ def blas_threads(item: str) -> int:
 def test_items_run_with_one_blas_thread_so_numbers_do_not_depend_on_jobs(jobs):
     pytest.importorskip("threadpoolctl")
     assert parallel.map_items(blas_threads, ["a", "b", "c"], jobs=jobs) == [1, 1, 1]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_an_iterator_is_consumed_lazily_within_the_window(jobs):
+    pulled: list[int] = []
+
+    def source():
+        for i, item in enumerate(ITEMS):
+            pulled.append(i)
+            yield item
+
+    it = parallel.imap_items(known, source(), jobs=jobs, window=3)
+    first = next(it)
+    assert first == known(ITEMS[0])
+    assert len(pulled) <= 3 if jobs > 1 else pulled == [0]  # never more than the window ahead
+    assert [first, *it] == [known(i) for i in ITEMS]
+    seen: list = []
+    parallel.map_items(known, iter(ITEMS), jobs=jobs, on_progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (12, 12)  # map_items makes a list: the total is known

@@ -46,7 +46,7 @@ def scheduler_option() -> Any:
 
 
 @contextlib.contextmanager
-def progress(description: str) -> Iterator[Callable[[int, int], None]]:
+def progress(description: str) -> Iterator[Callable[[int, int | None], None]]:
     """Yield an ``on_progress(done, total)`` callback drawing one rich bar on stderr.
 
     The bar appears only on a terminal, once the work has taken about a second.
@@ -60,7 +60,7 @@ def progress(description: str) -> Iterator[Callable[[int, int], None]]:
     start = time.monotonic()
     state: dict[str, Any] = {}
 
-    def update(done: int, total: int) -> None:
+    def update(done: int, total: int | None) -> None:
         if "bar" not in state:
             if time.monotonic() - start < 1.0:
                 return
@@ -77,5 +77,5 @@ def progress(description: str) -> Iterator[Callable[[int, int], None]]:
             state["bar"].stop()
 
 
-def _ignore(done: int, total: int) -> None:
+def _ignore(done: int, total: int | None) -> None:
     return None
