@@ -1259,9 +1259,11 @@ class _Writer:
         else:
             cur = self._videos[vp.key]
             roll = self._vroll[vp.key]
+            est = 0.0  # this episode's size, from the bytes per frame of the file so far
             if cur is not None:
                 roll.size_mb = cur.size_mb()
-            chunk, file, new = roll.place(0.0)
+                est = roll.size_mb / max(cur.frames, 1) * ep.length
+            chunk, file, new = roll.place(est)
             if new:
                 if cur is not None:
                     cur.close()
