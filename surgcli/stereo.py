@@ -1016,10 +1016,36 @@ def process_frame(fr: StereoFrame, rect: Rectifier, opts: TriangulateOptions) ->
     return rows, "" if rows[0]["ok"] else "no targets matched"
 
 
+def _pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return a, b
+
+
+def _loaded(fr: StereoFrame) -> tuple[int, float, str, np.ndarray, np.ndarray, tuple[str, str]]:
+    """A frame with its images decoded, as a picklable tuple (for worker processes)."""
+    a, b = fr.load()
+    return fr.frame, fr.t, fr.demo, a, b, fr.names
+
+
+def _process_loaded(item: tuple[int, float, str, np.ndarray, np.ndarray, tuple[str, str]], rect: Rectifier,
+                    opts: TriangulateOptions) -> tuple[list[dict[str, Any]], str]:
+    """:func:`process_frame` of a :func:`_loaded` tuple (a plain function for workers)."""
+    import functools
+
+    frame, t, demo, a, b, names = item
+    return process_frame(StereoFrame(frame, t, demo, functools.partial(_pair, a, b), names), rect, opts)
+
+
 def triangulate_frames(frames: Iterable[StereoFrame], calib: StereoCalibration, opts: TriangulateOptions,
                        jobs: int = 1, on_item: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
-                       ) -> tuple[Any, int]:
+                       scheduler: str | None = None, keep_going: bool = False,
+                       failures: list[Any] | None = None) -> tuple[Any, int]:
     """Run :func:`process_frame` over many pairs (``jobs`` threads; OpenCV releases the GIL).
+
+    With a Dask ``scheduler`` (or ``keep_going``) the decoded pairs go through
+    :func:`surgcli.parallel.imap_items` instead: to the cluster's workers (or
+    ``jobs`` processes), a few frames ahead of the results; the rows are the
+    same. With ``keep_going`` a frame that raises (a wrong image size) is
+    skipped and appended to ``failures``.
 
     Returns
     -------
@@ -1035,7 +1061,20 @@ def triangulate_frames(frames: Iterable[StereoFrame], calib: StereoCalibration, 
     failed = 0
     first_reason = ""
     it: Iterable[StereoFrame] = on_item(frames) if on_item else frames
-    if jobs <= 1:
+    from surgcli.parallel import imap_items, resolve_scheduler
+
+    if resolve_scheduler(scheduler) is not None or keep_going:
+        import functools
+
+        for r, why in imap_items(functools.partial(_process_loaded, rect=rect, opts=opts), (_loaded(f) for f in it),
+                                 jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                                 describe=lambda x: f"demo {x[2]!r} frame {x[0]} ({x[5][0]})",
+                                 failures=failures):
+            rows.extend(r)
+            if why:
+                failed += 1
+                first_reason = first_reason or why
+    elif jobs <= 1:
         results: Iterable[tuple[list[dict[str, Any]], str]] = (process_frame(f, rect, opts) for f in it)
         for r, why in results:
             rows.extend(r)

@@ -8,6 +8,7 @@ from typing import Any
 import typer
 
 from surgcli.commands._common import check_binary_stdout, echo_json, handle_errors, print_table, track
+from surgcli.commands._scale import keep_going_option, scheduler_option
 
 
 @handle_errors
@@ -39,6 +40,8 @@ def triangulate_cli(
     rate: float | None = typer.Option(None, "--rate", help="Many frames: frame rate, Hz (default: the video's; "
                                       "30 for images)."),
     jobs: int = typer.Option(1, "--jobs", "-j", help="Many frames: threads."),
+    keep_going: bool = keep_going_option("frames"),
+    scheduler: str | None = scheduler_option(),
 ) -> None:
     """Triangulate a needle (6-DoF pose), a pattern circle or targets; metres, left-camera frame."""
     from surgcli import stereo
@@ -104,8 +107,10 @@ def triangulate_cli(
         frames = stereo.stereo_frames(lp, rp, demo=demo, rate=rate)
         total = None
         demos_meta = {}
+    skipped: list = []
     df, failed = stereo.triangulate_frames(frames, cal, opts, jobs=jobs,
-                                           on_item=lambda it: track(it, total=total, description="triangulate"))
+                                           on_item=lambda it: track(it, total=total, description="triangulate"),
+                                           scheduler=scheduler, keep_going=keep_going, failures=skipped)
     from surgcli.schema import new_metadata, write_table
 
     for d in df["demo"].unique().tolist():
@@ -116,6 +121,10 @@ def triangulate_cli(
                         units="m", frame="left camera (x right, y down, z forward)", demos=demos_meta,
                         failed_frames=int(failed))
     write_table(df, meta, output)
+    if skipped:
+        from surgcli.parallel import check_failures
+
+        check_failures(skipped, None, "frames")
 
 
 def _write_json(path: str, doc: dict) -> None:

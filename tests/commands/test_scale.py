@@ -355,3 +355,46 @@ def test_eval_segments_jobs_2_equals_jobs_1(runner, jigsaws_jobs1, jigsaws_segme
     import json
 
     assert json.loads(b)["demos"] == 4  # the four transcribed trials
+
+
+# --- triangulate --------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def stereo_frames(sample_data, tmp_path_factory):
+    from typer.testing import CliRunner
+
+    out = tmp_path_factory.mktemp("stereo") / "frames.parquet"
+    r = CliRunner().invoke(app, ["ingest", str(sample_data / "stereo" / "seq"), "--calib",
+                                 str(sample_data / "stereo" / "calib.yaml"), "--rate", "30", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_triangulate_keep_going_processes_and_dask_equal_threads(runner, stereo_frames, cluster, tmp_path):
+    run_ok(runner, ["triangulate", stereo_frames, "-o", tmp_path / "t1.parquet"])
+    run_ok(runner, ["triangulate", stereo_frames, "-o", tmp_path / "t2.parquet", "-j", "2", "--keep-going"])
+    run_ok(runner, ["triangulate", stereo_frames, "-o", tmp_path / "td.parquet", "--scheduler", cluster])
+    same_table(tmp_path / "t1.parquet", tmp_path / "t2.parquet")
+    same_table(tmp_path / "t1.parquet", tmp_path / "td.parquet")
+    assert schema.read_table(tmp_path / "td.parquet").df["ok"].any()
+
+
+def test_triangulate_keep_going_skips_a_frame_of_the_wrong_size(runner, sample_data, tmp_path):
+    import shutil
+
+    import cv2
+
+    seq = tmp_path / "seq"
+    shutil.copytree(sample_data / "stereo" / "seq", seq)
+    img = cv2.imread(str(seq / "right" / "002.jpg"))
+    cv2.imwrite(str(seq / "right" / "002.jpg"), cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2)))
+    calib = sample_data / "stereo" / "calib.yaml"
+    run_ok(runner, ["ingest", seq, "--calib", calib, "--rate", "30", "-o", tmp_path / "f.parquet"])
+    out = tmp_path / "o.parquet"
+    r = runner.invoke(app, ["triangulate", str(tmp_path / "f.parquet"), "-o", str(out)])
+    assert r.exit_code != 0 and not out.exists()
+    r = runner.invoke(app, ["triangulate", str(tmp_path / "f.parquet"), "-o", str(out), "--keep-going"])
+    assert r.exit_code == 1, r.output
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("surg: error: 1 frames failed and were skipped (--keep-going): ") and "frame 2" in last
+    assert sorted(set(schema.read_table(out).df["frame"])) == [0, 1, 3]
