@@ -58,6 +58,17 @@ def end_to_end(pair: tuple[bytes, bytes], rect: Rectifier) -> float:
     return pose.radius
 
 
+def cpu_ms(fn, pairs) -> float:
+    """CPU time per pair (all threads of this process), ms: insensitive to other jobs' load."""
+    best = np.inf
+    for _ in range(ROUNDS):
+        t0 = time.process_time()
+        for p in pairs:
+            fn(p)
+        best = min(best, (time.process_time() - t0) / len(pairs) * 1000)
+    return float(best)
+
+
 def rate(fn, pairs, threads: int) -> float:
     best = 0.0
     for _ in range(ROUNDS):
@@ -94,8 +105,13 @@ def main() -> None:
     print(f"{'threads':>8} {'floor (decode+HSV) pairs/s':>28} {'end to end pairs/s':>20} {'end/floor':>10}")
     for threads, f, e in rows:
         print(f"{threads:>8} {f:>28.1f} {e:>20.1f} {e / f:>10.2f}")
+    cf, ce = cpu_ms(floor, pairs), cpu_ms(e2e, pairs)
+    print(f"CPU time per pair: floor {cf:.1f} ms, end to end {ce:.1f} ms (ratio {cf / ce:.2f}); "
+          f"two busy cores give at most {2000 / ce:.0f} pairs/s end to end")
     best = max(e for _, _, e in rows)
-    print(f"target ≥ 30 pairs/s on 2 cores: {'met' if best >= 30 else 'NOT met'} ({best:.1f} pairs/s)")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"target ≥ 30 pairs/s on 2 cores: wall clock {'met' if best >= 30 else 'NOT met'} ({best:.1f} pairs/s, "
+          f"load average {load:.1f} on {os.cpu_count()} CPUs)")
 
 
 if __name__ == "__main__":
