@@ -33,6 +33,9 @@ def export_cli(
     if format is None or format in ("json", "parquet"):
         from surgcli import library
 
+        if format is None and _is_schema_table(source):
+            raise UsageError(f"{source} is a surgcli table, not an action library: give --format lerobot-v2.1 "
+                             "or --format lerobot-v3.0 to export demonstrations")
         library.convert_library(source, output)  # type: ignore[attr-defined]
         return
     if format in ("lerobot-v2.1", "lerobot-v3.0"):
@@ -45,3 +48,16 @@ def export_cli(
             on_episode=lambda items, n: track(items, n, "episodes"))
         return
     raise UsageError(f"--format: expected lerobot-v2.1, lerobot-v3.0, json or parquet, got {format!r}")
+
+
+def _is_schema_table(path: str) -> bool:
+    """Whether ``path`` is a Parquet file carrying surgcli table metadata (demonstrations, segments …)."""
+    if path == "-" or not path.endswith(".parquet"):
+        return False
+    try:
+        import pyarrow.parquet as pq
+
+        md = pq.read_schema(path).metadata or {}
+    except Exception:
+        return False
+    return b"surgcli" in md

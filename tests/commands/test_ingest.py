@@ -126,3 +126,11 @@ def test_help_does_not_import_heavy_modules():
 def test_python_dash_m_works():
     r = subprocess.run([sys.executable, "-m", "surgcli", "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("surg ")
+
+
+def test_export_of_a_demonstrations_table_without_format_says_what_to_do(runner, sample_data: Path, tmp_path: Path):
+    demos = tmp_path / "d.parquet"
+    runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(demos)])
+    r = runner.invoke(app, ["export", str(demos), "-o", str(tmp_path / "x.json")])
+    assert r.exit_code == 2 and "give --format lerobot-v2.1" in r.stderr
+    assert not (tmp_path / "x.json").exists()
