@@ -481,7 +481,7 @@ def to_arrow(df: pd.DataFrame, meta: dict[str, Any], source: object = "<output>"
     table = pa.Table.from_pandas(df, preserve_index=False)
     table = validate_arrow(table, kind, source)
     md = {k: v for k, v in (table.schema.metadata or {}).items() if k != b"pandas"}
-    md[META_KEY] = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    md[META_KEY] = json.dumps(meta, sort_keys=True, default=json_default).encode()
     return table.replace_schema_metadata(md)
 
 
@@ -513,13 +513,16 @@ def write_table(df: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike[
         pq.write_table(table, tmp, compression="zstd")
 
 
-def _json_default(o: Any) -> Any:
+def json_default(o: Any) -> Any:
+    """``json.dumps(default=...)`` for NumPy scalars and arrays; raises TypeError for anything else."""
     import numpy as np
 
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.floating):
         return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -90,17 +90,12 @@ def echo_json(obj: Any) -> None:
 
 
 def _default(o: Any) -> Any:
-    import numpy as np
+    from surgcli.schema import json_default
 
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return str(o)
+    try:
+        return json_default(o)
+    except TypeError:
+        return str(o)
 
 
 def stdout_is_terminal() -> bool:
