@@ -68,9 +68,9 @@ def partition_name(demo: str) -> str:
 # --- metadata helpers ---------------------------------------------------------
 
 def _meta_json(meta: dict[str, Any]) -> bytes:
-    from surgcli.schema import _json_default
+    from surgcli.schema import json_default
 
-    return json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    return json.dumps(meta, sort_keys=True, default=json_default).encode()
 
 
 def _meta_for(meta: dict[str, Any], demos: Sequence[str]) -> dict[str, Any]:
@@ -393,9 +393,9 @@ class TableWriter:
             p["schema"] = _schema_b64(want)
         index = {"format": DATASET_FORMAT, "surgcli": meta, "schema": _schema_b64(self._schema),
                  "partition_column": "demo", "partitions": self._parts, "rows": self.rows}
-        from surgcli.schema import _json_default
+        from surgcli.schema import json_default
 
-        (self._dir / INDEX_FILE).write_text(json.dumps(index, indent=1, default=_json_default) + "\n")
+        (self._dir / INDEX_FILE).write_text(json.dumps(index, indent=1, default=json_default) + "\n")
 
     def abort(self, exc_type: Any = None, exc: Any = None, tb: Any = None) -> None:
         """Discard everything written; the destination is left as it was."""
