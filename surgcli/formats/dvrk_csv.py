@@ -6,7 +6,7 @@
     ``jaw/measured_js``, TwistStamped ``measured_cv``. The arm and topic come
     from the file name (``PSM1-measured_cp.csv``, ``PSM1_jaw_measured_js.csv``)
     or from ``--arm`` / ``--topic``. The files of one folder are one recording,
-    merged onto one clock (see :mod:`surgcli.streams`).
+    merged onto one clock (see :func:`surgcli.formats.crtk.demo_from_streams`).
 (b) one wide CSV per recording with ``{ARM}_position_x``, ``{ARM}_orientation_x…w``,
     ``{ARM}_velocity_x…``, ``{ARM}_angular_velocity_x…``, ``{ARM}_gripper_angle``,
     ``{ARM}_joint_0…`` columns and a time column (``timestamp``, ``time``, ``stamp``
