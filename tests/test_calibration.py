@@ -238,6 +238,38 @@ cam1:
     assert c.baseline == pytest.approx(0.1101, abs=1e-3)
 
 
+def test_read_ros_documents(tmp_path: Path) -> None:
+    """A camera_info pair as camera_calibration writes it: the right P holds Tx = -fx' * baseline."""
+    head = "image_width: 640\nimage_height: 480\ncamera_name: {name}\n"
+    body = """camera_matrix:
+  rows: 3
+  cols: 3
+  data: [700.0, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [-0.1, 0.01, 0.0, 0.0, 0.0]
+rectification_matrix:
+  rows: 3
+  cols: 3
+  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+projection_matrix:
+  rows: 3
+  cols: 4
+  data: [700.0, 0.0, 320.0, {tx}, 0.0, 700.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+"""
+    (tmp_path / "left.yaml").write_text(head.format(name="left") + body.format(tx=0.0))
+    (tmp_path / "right.yaml").write_text(head.format(name="right") + body.format(tx=-84.0))
+    c = read_calibration([tmp_path / "left.yaml", tmp_path / "right.yaml"])
+    np.testing.assert_allclose(c.R, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(c.T, [-0.12, 0.0, 0.0], atol=1e-15)
+    assert c.image_size == (640, 480) and c.K1[0, 0] == 700.0
+    np.testing.assert_allclose(c.D2, [-0.1, 0.01, 0, 0, 0])
+    cam = read_camera(tmp_path / "right.yaml")
+    assert cam.K[0, 2] == 320.0
+
+
 @pytest.mark.parametrize("content, message", [
     (b"", "not a calibration file"),
     (b"hello: [1, 2\n", "not valid YAML"),

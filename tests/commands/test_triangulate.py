@@ -82,16 +82,18 @@ def test_needle_json(runner, scene: dict) -> None:
 def test_circle_and_targets(runner, scene: dict) -> None:
     d = scene["dir"]
     r = _run(runner, ["triangulate", d / "ring_left.png", d / "ring_right.png", "--calib", d / "calib.yaml",
-                      "--target", "circle", "--json"])
+                      "--target", "circle", "--json", "--overlay", d / "ring_ov.png"])
     assert r.exit_code == 0, r.output
+    assert cv2.imread(str(d / "ring_ov.png")).shape == (480, 640, 3)
     doc = json.loads(r.stdout)
     assert {"center", "normal", "radius", "rotation", "units"} <= set(doc)
     assert np.linalg.norm(np.array(doc["center"]) - scene["ring"].center) < 0.001
     assert abs(doc["radius"] - 0.025) < 0.0005
     r = _run(runner, ["triangulate", d / "t_left.png", d / "t_right.png", "--calib", d / "calib.yaml",
-                      "--target", "targets", "--region-preset", "tissue", "--json"])
+                      "--target", "targets", "--region-preset", "tissue", "--json", "--overlay", d / "t_ov.png"])
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
+    assert np.any(cv2.imread(str(d / "t_ov.png")) != cv2.imread(str(d / "t_left.png")))
     got = np.array(doc["centers"])
     truth = scene["targets"].centers()
     assert len(got) == len(truth)
