@@ -5,7 +5,7 @@ Run: ``python benchmarks/scale.py [--demos 2000] [--rlds-gb 2.0] [--no-dask] [--
 1. Makes a synthetic JIGSAWS-layout dataset of ``--demos`` trials (kinematics
    with smooth tool-tip motion and rotations, transcriptions), then times
    ``ingest`` (streamed, to a Parquet file) and ``learn-dmp`` (one DMP action
-   per gesture segment and arm) in this process with ``jobs=1``, ``jobs=2``
+   per gesture segment of the right PSM) in this process with ``jobs=1``, ``jobs=2``
    and on a ``dask.distributed.LocalCluster`` of 2 single-threaded worker
    processes on loopback, and checks that every output equals the ``jobs=1``
    one.
@@ -220,7 +220,7 @@ def main() -> None:
                 from distributed import LocalCluster
 
                 cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             except ImportError:
                 print("dask.distributed is not installed (pip install 'surgcli[dask]'): no cluster runs")
         runs: list[tuple[str, dict]] = [("1 job", {"jobs": 1}), ("2 jobs", {"jobs": 2})]
@@ -239,15 +239,18 @@ def main() -> None:
         seg_path = work / "segments.parquet"
         schema.write_table(segs, schema.new_metadata("segments"), seg_path)
         del demos
-        lib1 = work / "lib-1.json"
+        lib1 = work / "lib-1.parquet"
         for label, kw in runs:
-            out = work / f"lib-{label.split()[0]}.json"
-            sec = timed(lambda kw=kw, out=out: learn_dmp(base, seg_path, out, **kw))
+            out = work / f"lib-{label.split()[0]}.parquet"
+            sec = timed(lambda kw=kw, out=out: learn_dmp(base, seg_path, out, arm="psmr", **kw))
             rows.append(("learn-dmp", label, sec, "yes" if out.read_bytes() == lib1.read_bytes() else "NO"))
         if cluster is not None:
             cluster.close()
-        n_actions = len(json.loads(lib1.read_text())["actions"])
-        print(f"  ingest: {n_rows} rows; learn-dmp: {len(segs)} segments x 4 arms = {n_actions} actions")
+        from surgcli.library import read_library
+
+        n_actions = len(read_library(lib1).actions)
+        print(f"  ingest: {n_rows} rows; learn-dmp --arm psmr: {n_actions} actions (one per gesture segment), "
+              "written as a Parquet library")
         print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9}  same output as 1 job")
         first = {}
         for cmd, label, sec, same in rows:

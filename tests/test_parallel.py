@@ -153,7 +153,7 @@ def cluster():
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
                                       "(optional extra surgcli[dask])")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+                                  dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
         yield c.scheduler_address
 
 

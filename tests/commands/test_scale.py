@@ -143,7 +143,7 @@ def cluster():
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
                                       "(optional extra surgcli[dask])")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+                                  dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
         yield c.scheduler_address
 
 
@@ -306,8 +306,9 @@ def test_the_readme_cluster_run_works_on_loopback(runner, tmp_path, sample_data)
     (shared / "jigsaws").symlink_to(sample_data / "jigsaws")
     sched_file = tmp_path / "scheduler.json"
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                               "--scheduler-file", str(sched_file)], **quiet)]
+    loop = ["--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0"]  # every server on loopback
+    procs = [subprocess.Popen([dask, "scheduler", *loop, "--port", "0", "--scheduler-file", str(sched_file)],
+                              **quiet)]
     try:
         for _ in range(300):
             if sched_file.exists() and sched_file.stat().st_size:
@@ -319,8 +320,8 @@ def test_the_readme_cluster_run_works_on_loopback(runner, tmp_path, sample_data)
             args = [a for a in args if not a.startswith("tcp://")]
             k = args.index("--nworkers")
             args[k:k + 2] = ["--no-nanny"]  # one worker process per "host": quicker to start and stop here
-            procs.append(subprocess.Popen([dask, "worker", "--scheduler-file", str(sched_file), "--host",
-                                           "127.0.0.1", "--no-dashboard", *args], **quiet))
+            procs.append(subprocess.Popen([dask, "worker", "--scheduler-file", str(sched_file), *loop, *args],
+                                          **quiet))
         from distributed import Client
 
         with Client(address, timeout="30s") as c:
