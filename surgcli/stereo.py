@@ -35,7 +35,18 @@ import numpy as np
 
 from surgcli.calibration import StereoCalibration
 from surgcli.errors import DataError, UsageError
-from surgcli.vision import HSV, Ellipse, format_hsv, half_width, hsv_mask, mask_pixels, ransac_ellipse
+from surgcli.vision import (
+    HSV,
+    Ellipse,
+    _is_ellipse,
+    fit_conic,
+    format_hsv,
+    half_width,
+    hsv_mask,
+    mask_pixels,
+    ransac_ellipse,
+    sampson_distance,
+)
 
 log = logging.getLogger("surgcli")
 
@@ -327,22 +338,92 @@ def _stroke_centres(rect: np.ndarray, ell: Ellipse, hw: float, min_sin: float = 
 
 
 def _curve_view(img: np.ndarray, side: str, rectifier: Rectifier, low: HSV, high: HSV, target: str,
-                name: object, hsv: np.ndarray | None = None, seed: int = 0) -> CurveView:
+                name: object, hsv: np.ndarray | None = None, seed: int = 0, max_seeds: int = 3) -> CurveView:
+    """Segment one image and find the curve: its pixels, ellipse and stroke centres.
+
+    Other things of the same colour are kept out by fitting the ellipse to one
+    connected component, or one pair of components, at a time (of the ``max_seeds``
+    largest that are curve-like, i.e. at least 8 stroke half-widths long): a
+    candidate must be an ellipse wider than a few stroke widths, and it collects every
+    curve-like component of the same stroke width (within 1.5×) of which at least
+    60 % of the pixels lie on it (the pieces of a curve broken by an occluding
+    instrument). The candidate with the most pixels on it wins.
+    """
+    import cv2
+
     mask = hsv_mask(img, low, high, hsv=hsv)
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     pix = mask_pixels(mask)
     if len(pix) == 0:
         raise DataError(f"no {_WHAT[target]} pixels in {name} (HSV {format_hsv(low, high)})")
     if len(pix) < 20:
         raise DataError(f"only {len(pix)} {_WHAT[target]} pixels in {name} (HSV {format_hsv(low, high)}); "
                         "expected a curve of at least 20")
-    hw = max(half_width(mask), 0.5)
+    lab = labels[pix[:, 1].astype(np.int64), pix[:, 0].astype(np.int64)]
+    areas = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
+    areas[0] = 0
+    order = [int(k) for k in np.argsort(-areas) if areas[k] >= max(20.0, 0.02 * areas.max())]
     rect = rectifier.rectify(pix, side)
-    thr = hw + 1.5
     h, w = img.shape[:2]
-    ell = ransac_ellipse(rect, threshold=thr, seed=seed, max_axis=4.0 * max(h, w))
-    if ell is None or ell.inliers.sum() < 20:
+    best: tuple[int, Ellipse, float] | None = None
+    from itertools import combinations
+
+    half: dict[int, float] = {}
+
+    def hw_of(comp: int) -> float:
+        if comp not in half:
+            x0, y0, bw, bh = (int(v) for v in stats[comp, :4])
+            roi = np.where(labels[y0:y0 + bh, x0:x0 + bw] == comp, 255, 0).astype(np.uint8)
+            half[comp] = max(half_width(roi), 0.5)
+        return half[comp]
+
+    def curve_like(comp: int) -> bool:
+        """Long for its stroke width: a piece of a curve, not a blob."""
+        return bool(np.hypot(stats[comp, 2], stats[comp, 3]) >= 4.0 * 2.0 * hw_of(comp))
+
+    top = [c for c in order[:max_seeds] if curve_like(c)]
+    # seeds: each large component, and each pair of them (the two pieces of a needle cut by an instrument)
+    def same_width(a: float, b: float) -> bool:
+        return max(a, b) <= 1.5 * min(a, b) + 0.5
+
+    for seeds in [(c,) for c in top] + [p for p in combinations(top, 2) if same_width(hw_of(p[0]), hw_of(p[1]))]:
+        hw = max(hw_of(c) for c in seeds)
+        thr = hw + 1.5
+        own = np.isin(lab, seeds)
+        ell = ransac_ellipse(rect[own], threshold=thr, seed=seed, max_axis=4.0 * max(h, w))
+        if ell is None:
+            continue
+        _, axes, _ = ell.geometry()
+        if min(axes) < 3.0 * hw:
+            continue  # a blob, not a curve
+        coef = ell.coef
+        counts = np.maximum(np.bincount(lab, minlength=n_lab), 1)
+        support = np.zeros(len(rect), dtype=bool)
+        # collect the pieces: loosely first (an ellipse from one short piece extrapolates poorly),
+        # refit on the union, then strictly
+        for tol, need in ((2.0 * thr, 0.5), (thr, 0.6), (thr, 0.6)):
+            on = sampson_distance(coef, rect) < tol
+            members = np.bincount(lab[on], minlength=n_lab) / counts >= need
+            members[0] = False
+            for c in np.flatnonzero(members):
+                if int(c) not in seeds and not (curve_like(int(c)) and same_width(hw_of(int(c)), hw)):
+                    members[c] = False
+            members[list(seeds)] = True
+            support = on & members[lab]
+            if support.sum() < 20:
+                break
+            refit = fit_conic(rect[support & (sampson_distance(coef, rect) < thr)])
+            if _is_ellipse(refit[None], 4.0 * max(h, w))[0]:
+                coef = refit
+        support &= sampson_distance(coef, rect) < thr
+        if support.sum() < 20:
+            continue
+        if best is None or support.sum() > best[0]:
+            best = (int(support.sum()), Ellipse(coef=coef, inliers=support, threshold=thr), hw)
+    if best is None:
         raise DataError(f"{name}: no ellipse fits the {len(pix)} {_WHAT[target]} pixels "
                         f"(HSV {format_hsv(low, high)})")
+    _, ell, hw = best
     rows = _stroke_centres(rect, ell, hw)
     return CurveView(pixels=pix, rect=rect, ellipse=ell, half_width=hw, rows=rows)
 

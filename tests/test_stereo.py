@@ -203,3 +203,26 @@ def test_triangulate_frames_from_folders(tmp_path, rig: sr.Rig) -> None:
         assert np.linalg.norm(row[["x", "y", "z"]].to_numpy(float) - truths[k]["center"]) < 0.0015
     assert np.isnan(df.iloc[1]["x"])
     assert result_rows(None, "targets", 3, 0.3, "d")[0]["object"] == "target0"
+
+
+def test_needle_among_distractors_and_broken_by_an_occluder(rig: sr.Rig, rect: Rectifier) -> None:
+    """A green blob and a dark ring elsewhere are ignored; a needle cut in two by an instrument is
+    still one needle (both pieces lie on its ellipse)."""
+    needle = sr.needle_scenes()[0]
+    blob = sr.Needle(center=needle.center + np.array([0.04, 0.02, 0.0]), normal=sr.tilt_normal(0, 0),
+                     radius=0.002, span_deg=300, wire=0.002)
+    ring = sr.Ring(center=needle.center + np.array([-0.03, -0.02, 0.02]), normal=sr.tilt_normal(20, 10))
+    left, right = sr.render(rig, [ring, needle, blob], seed=7)
+    pose = needle_pose(left, right, rect)
+    truth = needle.truth()
+    assert np.linalg.norm(pose.center - truth["center"]) <= 0.001
+    assert sr.angle_deg(pose.normal, truth["normal"]) <= 3.0
+    assert abs(pose.radius - truth["radius"]) <= 0.0005
+    kw = {"center": needle.center, "normal": needle.normal, "radius": needle.radius, "spin_deg": needle.spin_deg}
+    first = sr.Needle(start_deg=needle.start_deg, span_deg=80, **kw)
+    second = sr.Needle(start_deg=needle.start_deg + 100, span_deg=80, **kw)
+    left, right = sr.render(rig, [first, second], seed=8)
+    pose = needle_pose(left, right, rect)
+    assert np.linalg.norm(pose.center - truth["center"]) <= 0.001
+    assert sr.angle_deg(pose.rotation[:, 1], truth["y"]) <= 5.0
+    assert np.linalg.norm(pose.end_points - truth["end_points"], axis=1).max() < 0.0015
