@@ -352,14 +352,18 @@ def _curve_view(img: np.ndarray, side: str, rectifier: Rectifier, low: HSV, high
     import cv2
 
     mask = hsv_mask(img, low, high, hsv=hsv)
-    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     pix = mask_pixels(mask)
     if len(pix) == 0:
         raise DataError(f"no {_WHAT[target]} pixels in {name} (HSV {format_hsv(low, high)})")
     if len(pix) < 20:
         raise DataError(f"only {len(pix)} {_WHAT[target]} pixels in {name} (HSV {format_hsv(low, high)}); "
                         "expected a curve of at least 20")
-    lab = labels[pix[:, 1].astype(np.int64), pix[:, 0].astype(np.int64)]
+    # components within the pixels' bounding box only (labelling the whole frame costs more)
+    bx0, by0 = (int(v) for v in pix.min(axis=0))
+    bx1, by1 = (int(v) + 1 for v in pix.max(axis=0))
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(mask[by0:by1, bx0:bx1]),
+                                                               connectivity=8)
+    lab = labels[pix[:, 1].astype(np.int64) - by0, pix[:, 0].astype(np.int64) - bx0]
     areas = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
     areas[0] = 0
     order = [int(k) for k in np.argsort(-areas) if areas[k] >= max(20.0, 0.02 * areas.max())]
