@@ -30,6 +30,9 @@ def triangulate_cli(
                                              help="targets: only blobs inside the region of this colour preset."),
     region_low: str | None = typer.Option(None, "--region-low", help="targets: region colour H,S,V low bound."),
     region_high: str | None = typer.Option(None, "--region-high", help="targets: region colour H,S,V high bound."),
+    epipolar_tol: float = typer.Option(3.0, "--epipolar-tol", help="targets: how far (px) a right centroid "
+                                       "may be off the left one's epipolar line."),
+    min_area: float = typer.Option(6.0, "--min-area", help="targets: smallest blob, px²."),
     json_: bool = typer.Option(False, "--json", help="Single pair: print JSON (the default when -o is a file)."),
     output: str = typer.Option("-", "-o", "--output", help="Single pair: JSON file. Many frames: objects table "
                                ".parquet (or - for stdout)."),
@@ -59,7 +62,10 @@ def triangulate_cli(
         raise UsageError("--region-* options apply to --target targets only")
     if region_preset is not None and region_preset not in PRESETS:
         raise UsageError(f"--region-preset: unknown preset {region_preset!r}; expected one of {', '.join(PRESETS)}")
-    opts = stereo.TriangulateOptions(target=target, low=low, high=high, region=region)
+    if epipolar_tol <= 0 or min_area < 1:
+        raise UsageError(f"--epipolar-tol and --min-area must be positive, got {epipolar_tol} and {min_area}")
+    opts = stereo.TriangulateOptions(target=target, low=low, high=high, region=region, min_area=min_area,
+                                     epipolar_tol_px=epipolar_tol)
     lp = Path(left)
     table = None
     if right is None:

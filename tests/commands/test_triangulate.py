@@ -103,6 +103,10 @@ def test_circle_and_targets(runner, scene: dict) -> None:
     r = _run(runner, ["triangulate", d / "t_left.png", d / "t_right.png", "--calib", d / "calib.yaml",
                       "--target", "targets", "--hsv-low", "170,100,80", "--hsv-high", "10,255,255"])
     assert r.exit_code == 0 and "target\tx\ty\tz" in r.stdout
+    # blobs smaller than --min-area are not targets
+    r = _run(runner, ["triangulate", d / "t_left.png", d / "t_right.png", "--calib", d / "calib.yaml",
+                      "--target", "targets", "--min-area", "100000", "--json"])
+    assert r.exit_code == 0 and json.loads(r.stdout)["centers"] == []
 
 
 def test_no_needle_pixels(runner, scene: dict) -> None:
