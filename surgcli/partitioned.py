@@ -104,10 +104,13 @@ def conform(table: pa.Table, schema: pa.Schema) -> pa.Table:
     """
     import pyarrow as pa
 
+    if table.schema.remove_metadata().equals(schema.remove_metadata()):
+        return table.replace_schema_metadata(schema.metadata)
     n = table.num_rows
+    names = set(table.column_names)
     arrays = []
     for field in schema:
-        if field.name in table.column_names:
+        if field.name in names:
             col = table.column(field.name)
             arrays.append(col if col.type == field.type else col.cast(field.type))
         else:
