@@ -226,3 +226,20 @@ def test_needle_among_distractors_and_broken_by_an_occluder(rig: sr.Rig, rect: R
     assert np.linalg.norm(pose.center - truth["center"]) <= 0.001
     assert sr.angle_deg(pose.rotation[:, 1], truth["y"]) <= 5.0
     assert np.linalg.norm(pose.end_points - truth["end_points"], axis=1).max() < 0.0015
+
+
+@settings(max_examples=25, deadline=None)
+@given(baseline=st.floats(0.004, 0.15), toe=st.floats(-6.0, 6.0), ratio=st.floats(3.0, 60.0),
+       seed=st.integers(0, 2**16))
+def test_triangulation_is_exact_for_any_rig(baseline: float, toe: float, ratio: float, seed: int) -> None:
+    """Endoscope-like (4 mm) to bench-rig (150 mm) baselines, toed in or out, objects 3–60 baselines
+    away: noise-free points (in both views) come back."""
+    z = baseline * ratio
+    rig = sr.default_rig(size=(640, 480), baseline=baseline, toe_deg=toe)
+    rect = Rectifier(rig.calibration())
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(-0.2, 0.2, 20) * z, rng.uniform(-0.15, 0.15, 20) * z,
+                         z * rng.uniform(0.9, 1.1, 20)])
+    X[:, 0] += baseline / 2  # between the two cameras, in view of both
+    got = rect.triangulate(rect.rectify(rig.project(X, "left"), "left"), rect.rectify(rig.project(X, "right"), "right"))
+    np.testing.assert_allclose(got, X, atol=1e-9 + 1e-7 * z * ratio)

@@ -236,3 +236,18 @@ def test_videos_and_a_video_frames_table(runner, scene: dict, tmp_path: Path) ->
     assert r.exit_code == 0, r.output
     t2 = read_table(tmp_path / "o2.parquet", kind="objects")
     np.testing.assert_allclose(t2.df[["x", "y", "z"]].to_numpy(float), t.df[["x", "y", "z"]].to_numpy(float))
+
+
+def test_frames_table_without_calibration(runner, scene: dict, tmp_path: Path) -> None:
+    d = scene["dir"]
+    for side in ("left", "right"):
+        (tmp_path / "rec" / side).mkdir(parents=True)
+        (tmp_path / "rec" / side / "0.png").write_bytes((d / f"{side}.png").read_bytes())
+    frames = tmp_path / "frames.parquet"
+    assert _run(runner, ["ingest", tmp_path / "rec", "-o", frames]).exit_code == 0
+    out = tmp_path / "o.parquet"
+    r = _run(runner, ["triangulate", frames, "-o", out])
+    _one_line_error(r, 2, "the frames table names no calibration; give --calib FILE")
+    assert not out.exists()
+    r = _run(runner, ["triangulate", frames, "--calib", d / "calib.yaml", "-o", out])
+    assert r.exit_code == 0 and read_table(out, kind="objects").df["ok"].tolist() == [True]
