@@ -394,12 +394,9 @@ def _curve_view(img: np.ndarray, side: str, rectifier: Rectifier, low: HSV, high
         hw = max(hw_of(c) for c in seeds)
         thr = hw + 1.5
         own = np.isin(lab, seeds)
-        ell = ransac_ellipse(rect[own], threshold=thr, seed=seed, max_axis=4.0 * max(h, w))
+        ell = ransac_ellipse(rect[own], threshold=thr, seed=seed, max_axis=4.0 * max(h, w), min_axis=1.5 * hw)
         if ell is None:
-            continue
-        _, axes, _ = ell.geometry()
-        if min(axes) < 3.0 * hw:
-            continue  # a blob, not a curve
+            continue  # a blob or a line, not a curve
         coef = ell.coef
         counts = np.maximum(np.bincount(lab, minlength=n_lab), 1)
         support = np.zeros(len(rect), dtype=bool)
@@ -417,7 +414,7 @@ def _curve_view(img: np.ndarray, side: str, rectifier: Rectifier, low: HSV, high
             if support.sum() < 20:
                 break
             refit = fit_conic(rect[support & (sampson_distance(coef, rect) < thr)])
-            if _is_ellipse(refit[None], 4.0 * max(h, w))[0]:
+            if _is_ellipse(refit[None], 4.0 * max(h, w), 1.5 * hw)[0]:
                 coef = refit
         support &= sampson_distance(coef, rect) < thr
         if support.sum() < 20:
@@ -579,6 +576,15 @@ def _orient_normal(n: np.ndarray, centre: np.ndarray) -> np.ndarray:
     return -n if float(n @ centre) > 0 else n
 
 
+#: Beyond this angle from face-on a needle's axes are unreliable (its image is nearly a line).
+MAX_VIEW_ANGLE_DEG = 72.0
+
+
+def _view_angle(normal: np.ndarray, centre: np.ndarray) -> float:
+    to_cam = -centre / max(float(np.linalg.norm(centre)), 1e-12)
+    return float(np.degrees(np.arccos(np.clip(abs(float(normal @ to_cam)), -1.0, 1.0))))
+
+
 def _quat(R: np.ndarray) -> np.ndarray:
     from surgcli.kinematics import quat_from_matrix
 
@@ -638,12 +644,18 @@ class NeedlePose:
     def quaternion(self) -> np.ndarray:
         return _quat(self.rotation)
 
+    @property
+    def view_angle_deg(self) -> float:
+        """Angle between the needle's normal and the direction to the left camera, degrees
+        (0 = seen face-on, 90 = edge-on)."""
+        return _view_angle(self.normal, self.center)
+
     def to_json(self) -> dict[str, Any]:
         return {"target": "needle", "units": "m", "frame": "left camera (x right, y down, z forward)",
                 "center": self.center.tolist(), "radius": self.radius, "rotation": self.rotation.tolist(),
                 "quaternion": self.quaternion.tolist(), "normal": self.normal.tolist(),
                 "end_points": self.end_points.tolist(), "n_points": int(self.n_points),
-                "rms_residual_m": self.rms_residual_m}
+                "rms_residual_m": self.rms_residual_m, "view_angle_deg": self.view_angle_deg}
 
 
 @dataclass
@@ -727,9 +739,13 @@ def needle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | 
         E[[0, 1]] = E[[1, 0]]
         y, x = -y, -x
     Rm = np.column_stack([x, y, z])
-    return NeedlePose(center=circ.center, radius=circ.radius, rotation=Rm, normal=z, end_points=E[:2],
+    pose = NeedlePose(center=circ.center, radius=circ.radius, rotation=Rm, normal=z, end_points=E[:2],
                       n_points=int(keep.sum()), rms_residual_m=circ.rms, points=X[keep], circle=circ,
                       views=(lv, rv))
+    if pose.view_angle_deg > MAX_VIEW_ANGLE_DEG:
+        log.warning(f"{names[0]}: the needle is seen {pose.view_angle_deg:.0f}° from face-on (nearly edge-on); "
+                    "its axes and end points are unreliable")
+    return pose
 
 
 def circle_pose(left: np.ndarray, right: np.ndarray, calib: StereoCalibration | Rectifier,
@@ -937,9 +953,10 @@ def result_rows(result: NeedlePose | CirclePose | TargetSet | None, target: str,
                 for k, tg in enumerate(result.targets)]
     q = result.quaternion
     c = result.center
+    ok = not (isinstance(result, NeedlePose) and result.view_angle_deg > MAX_VIEW_ANGLE_DEG)
     return [{**base, "object": target, "x": float(c[0]), "y": float(c[1]), "z": float(c[2]),
              "qx": float(q[0]), "qy": float(q[1]), "qz": float(q[2]), "qw": float(q[3]),
-             "radius": float(result.radius), "ok": True}]
+             "radius": float(result.radius), "ok": ok}]
 
 
 @dataclass
@@ -1098,7 +1115,11 @@ def process_frame(fr: StereoFrame, rect: Rectifier, opts: TriangulateOptions) ->
     except DataError as exc:
         return result_rows(None, opts.target, fr.frame, fr.t, fr.demo), str(exc)
     rows = result_rows(res, opts.target, fr.frame, fr.t, fr.demo)
-    return rows, "" if rows[0]["ok"] else "no targets matched"
+    if rows[0]["ok"]:
+        return rows, ""
+    if isinstance(res, NeedlePose):
+        return rows, f"{fr.names[0]}: needle seen {res.view_angle_deg:.0f}° from face-on (nearly edge-on)"
+    return rows, "no targets matched"
 
 
 def _pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

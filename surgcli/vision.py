@@ -307,8 +307,8 @@ def fit_conic(pts: np.ndarray) -> np.ndarray:
     return _denormalise(vt[-1], mu, s)
 
 
-def _is_ellipse(coef: np.ndarray, max_axis: float) -> np.ndarray:
-    """Which conics (…, 6) are real ellipses with semi-axes below ``max_axis``."""
+def _is_ellipse(coef: np.ndarray, max_axis: float, min_axis: float = 0.0) -> np.ndarray:
+    """Which conics (…, 6) are real ellipses with semi-axes between ``min_axis`` and ``max_axis``."""
     a, b, c, d, e, f = np.moveaxis(coef, -1, 0)
     disc = b * b - 4 * a * c
     ok = disc < 0
@@ -320,13 +320,15 @@ def _is_ellipse(coef: np.ndarray, max_axis: float) -> np.ndarray:
         tr = a + c
         root = np.sqrt(np.maximum((a - c) ** 2 + b * b, 0))
         lmin = (tr - root) / 2
+        lmax = (tr + root) / 2
         big = np.sqrt(np.abs(fc / lmin))
-    return np.asarray(ok & (fc < 0) & (lmin > 0) & np.isfinite(big) & (big < max_axis))
+        small = np.sqrt(np.abs(fc / lmax))
+    return np.asarray(ok & (fc < 0) & (lmin > 0) & np.isfinite(big) & (big < max_axis) & (small >= min_axis))
 
 
 def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, seed: int = 0,
                    max_points: int = 2500, max_axis: float = 1e4, max_score: int = 600,
-                   confidence: float = 0.9999, batch: int = 40) -> Ellipse | None:
+                   confidence: float = 0.9999, batch: int = 40, min_axis: float = 0.0) -> Ellipse | None:
     """RANSAC ellipse: 5-point conics scored by the Sampson distance (MSAC), then refined.
 
     Parameters
@@ -344,8 +346,9 @@ def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, see
         Draw samples from a random subset of at most this many points.
     max_score : int
         Score the samples on at most this many of those points.
-    max_axis : float
-        Reject ellipses with a semi-axis longer than this, pixels.
+    max_axis, min_axis : float
+        Reject ellipses with a semi-axis longer than ``max_axis`` or shorter than
+        ``min_axis`` (a thick stroke fits a degenerate, line-like ellipse too), pixels.
 
     Returns
     -------
@@ -375,7 +378,7 @@ def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, see
             continue
         _, _, vt = np.linalg.svd(_design(sub[samples]))  # (k, 5, 6)
         coef = _denormalise(vt[:, -1, :], mu, s)
-        coef = coef[_is_ellipse(coef, max_axis)]
+        coef = coef[_is_ellipse(coef, max_axis, min_axis)]
         if len(coef) == 0:
             continue
         F = coef @ D
@@ -398,7 +401,7 @@ def ransac_ellipse(pts: np.ndarray, threshold: float, iterations: int = 200, see
         if inl.sum() < 5:
             break
         cand = fit_conic(pts[inl])
-        if not _is_ellipse(cand[None], max_axis)[0]:
+        if not _is_ellipse(cand[None], max_axis, min_axis)[0]:
             break
         best = cand
     inl = sampson_distance(best, pts) < threshold

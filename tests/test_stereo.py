@@ -243,3 +243,31 @@ def test_triangulation_is_exact_for_any_rig(baseline: float, toe: float, ratio: 
     X[:, 0] += baseline / 2  # between the two cameras, in view of both
     got = rect.triangulate(rect.rectify(rig.project(X, "left"), "left"), rect.rectify(rig.project(X, "right"), "right"))
     np.testing.assert_allclose(got, X, atol=1e-9 + 1e-7 * z * ratio)
+
+
+def test_oblique_and_edge_on_needles(rig: sr.Rig, rect: Rectifier) -> None:
+    """65° from face-on is still within the required accuracy; nearly edge-on is flagged, not trusted."""
+    needle = sr.Needle(center=np.array([0.0, 0.0, 0.25]), normal=sr.tilt_normal(0, 65))
+    left, right = sr.render(rig, [needle], seed=1)
+    pose = needle_pose(left, right, rect)
+    truth = needle.truth()
+    assert np.linalg.norm(pose.center - truth["center"]) <= 0.001
+    assert sr.angle_deg(pose.normal, truth["normal"]) <= 3.0
+    assert sr.angle_deg(pose.rotation[:, 1], truth["y"]) <= 5.0
+    assert pose.view_angle_deg == pytest.approx(65, abs=1.5)
+    assert result_rows(pose, "needle", 0, 0.0, "d")[0]["ok"]
+    edge = sr.Needle(center=np.array([0.0, 0.0, 0.25]), normal=sr.tilt_normal(0, 80))
+    left, right = sr.render(rig, [edge], seed=1)
+    import logging
+
+    messages: list[str] = []
+    handler = logging.Handler()
+    handler.emit = lambda record: messages.append(record.getMessage())  # type: ignore[method-assign]
+    logger = logging.getLogger("surgcli")
+    logger.addHandler(handler)
+    try:
+        pose = needle_pose(left, right, rect)
+    finally:
+        logger.removeHandler(handler)
+    assert any("nearly edge-on" in m for m in messages)
+    assert not result_rows(pose, "needle", 0, 0.0, "d")[0]["ok"]
