@@ -32,10 +32,11 @@ def ingest_cli(
                                                 "(dVRK CSV layout c)."),
     demo: str | None = typer.Option(None, "--demo",
                                     help="Demo id for a single recording (default: from the file name)."),
-    clock: str | None = typer.Option(None, "--clock", help="ROS bags and dVRK topic CSVs: topic whose stamps are the rows "
-                                     "(default: the first arm's measured_cp), e.g. /PSM1/measured_js."),
-    rate: float | None = typer.Option(None, "--rate", help="ROS bags and dVRK topic CSVs: resample onto a regular clock at HZ. "
-                                      "RLDS: step rate, t = step / HZ (default 1 Hz: t is the step index)."),
+    clock: str | None = typer.Option(None, "--clock", help="ROS bags and dVRK topic CSVs: topic whose stamps "
+                                     "are the rows (default: the first arm's measured_cp), e.g. /PSM1/measured_js."),
+    rate: float | None = typer.Option(None, "--rate", help="ROS bags and dVRK topic CSVs: resample onto a "
+                                      "regular clock at HZ. RLDS: step rate, t = step / HZ (default 1 Hz: t is "
+                                      "the step index)."),
     split: str | None = typer.Option(None, "--split", help="RLDS: read only this split (default: every split)."),
     images: str | None = typer.Option(None, "--images", help="RLDS images: skip (default), embed (JPEG bytes "
                                       "in image_<name> columns) or a folder DIR to write them to "
