@@ -148,6 +148,23 @@ def peak_rss_mb(code: str) -> tuple[float, float]:
 
 # --- timing ---------------------------------------------------------------------------
 
+def burn(n: int) -> int:
+    """Pure-Python CPU work (the reference of what 2 processes can gain on this machine now)."""
+    s = 0
+    for i in range(n):
+        s += i * i
+    return s
+
+
+def reference_speedup() -> tuple[float, float]:
+    """Wall time of 16 equal CPU-bound items at 1 and 2 jobs (another load on the cores shows here)."""
+    from surgcli.parallel import map_items
+
+    items = [2_000_000] * 16
+    one = timed(lambda: map_items(burn, items, jobs=1))
+    two = timed(lambda: map_items(burn, items, jobs=2))
+    return one, two
+
 def timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
@@ -251,6 +268,9 @@ def main() -> None:
         n_actions = len(read_library(lib1).actions)
         print(f"  ingest: {n_rows} rows; learn-dmp --arm psmr: {n_actions} actions (one per gesture segment), "
               "written as a Parquet library")
+        one, two = reference_speedup()
+        print(f"  reference, 16 CPU-bound pure-Python items: 1 job {one:.2f} s, 2 jobs {two:.2f} s = "
+              f"{one / two:.2f}x (what 2 jobs can gain on this machine right now)")
         print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9}  same output as 1 job")
         first = {}
         for cmd, label, sec, same in rows:
