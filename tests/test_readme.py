@@ -51,3 +51,21 @@ def test_readme_commands_run(tmp_path: Path, monkeypatch):
         else:
             res = runner.invoke(app, args[1:])
             assert res.exit_code == 0, f"README command failed: {cmd}\n{res.output[-2000:]}"
+
+
+def test_makefile_pipeline_example_runs(tmp_path: Path):
+    """examples/pipeline.mk, shown in the README, builds every target on sample_data/."""
+    surg = Path(sys.executable).parent / "surg"
+    out = tmp_path / "pipe"
+    r = subprocess.run(["make", "-s", "-f", str(REPO / "examples" / "pipeline.mk"), f"SURG={surg}",
+                        f"DATA={REPO / 'sample_data' / 'jigsaws'}", f"OUT={out}"],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in ("demos.parquet", "gestures.parquet", "motion.parquet", "motion-vs-gestures.json",
+                 "library.json", "rollout.parquet", "lerobot"):
+        assert (out / name).exists(), name
+    # a second run has nothing to do
+    r2 = subprocess.run(["make", "-f", str(REPO / "examples" / "pipeline.mk"), f"SURG={surg}",
+                         f"DATA={REPO / 'sample_data' / 'jigsaws'}", f"OUT={out}"],
+                        cwd=REPO, capture_output=True, text=True)
+    assert "surg" not in r2.stdout
