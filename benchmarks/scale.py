@@ -171,6 +171,13 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def timed_cpu(fn) -> tuple[float, float]:
+    """Wall seconds and this process's CPU seconds (with workers: the serial share left in it)."""
+    c0 = time.process_time()
+    wall = timed(fn)
+    return wall, time.process_time() - c0
+
+
 def _slices(path: Path, n: int = 8192):
     """The rows of a Parquet file as tables of exactly ``n`` rows (the last shorter), streamed."""
     import pyarrow as pa
@@ -248,8 +255,8 @@ def main() -> None:
         base = work / "demos-1.parquet"
         for label, kw in runs:
             out = work / f"demos-{label.split()[0]}.parquet"
-            sec = timed(lambda kw=kw, out=out: ingest_to([src], out, **kw))
-            rows.append(("ingest", label, sec, "yes" if out == base or same_parquet(base, out) else "NO"))
+            sec, cpu = timed_cpu(lambda kw=kw, out=out: ingest_to([src], out, **kw))
+            rows.append(("ingest", label, sec, cpu, "yes" if out == base or same_parquet(base, out) else "NO"))
         demos = schema.read_table(base)
         n_rows = len(demos.df)
         segs = segment(demos.df, "annotations")
@@ -259,8 +266,8 @@ def main() -> None:
         lib1 = work / "lib-1.parquet"
         for label, kw in runs:
             out = work / f"lib-{label.split()[0]}.parquet"
-            sec = timed(lambda kw=kw, out=out: learn_dmp(base, seg_path, out, arm="psmr", **kw))
-            rows.append(("learn-dmp", label, sec, "yes" if out.read_bytes() == lib1.read_bytes() else "NO"))
+            sec, cpu = timed_cpu(lambda kw=kw, out=out: learn_dmp(base, seg_path, out, arm="psmr", **kw))
+            rows.append(("learn-dmp", label, sec, cpu, "yes" if out.read_bytes() == lib1.read_bytes() else "NO"))
         if cluster is not None:
             cluster.close()
         from surgcli.library import read_library
@@ -271,11 +278,11 @@ def main() -> None:
         one, two = reference_speedup()
         print(f"  reference, 16 CPU-bound pure-Python items: 1 job {one:.2f} s, 2 jobs {two:.2f} s = "
               f"{one / two:.2f}x (what 2 jobs can gain on this machine right now)")
-        print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9}  same output as 1 job")
+        print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9} {'main CPU s':>11}  same output as 1 job")
         first = {}
-        for cmd, label, sec, same in rows:
+        for cmd, label, sec, cpu, same in rows:
             first.setdefault(cmd, sec)
-            print(f"{cmd:<10} {label:<16} {sec:8.2f} {first[cmd] / sec:8.2f}x  {same}")
+            print(f"{cmd:<10} {label:<16} {sec:8.2f} {first[cmd] / sec:8.2f}x {cpu:11.2f}  {same}")
 
         # --- bounded memory on a large RLDS dataset -------------------------------------
         rl = work / "rlds" / "synth" / "1.0.0"
