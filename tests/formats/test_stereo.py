@@ -136,3 +136,22 @@ def test_plain_folders_need_two(tmp_path: Path) -> None:
     _write_pairs(tmp_path / "rec", 2, 2)
     with pytest.raises(UsageError, match="two folders LEFT RIGHT"):
         ingest([tmp_path / "rec" / "left"], format="stereo-images")
+
+
+def test_rlds_image_streams_as_stereo_frames(shared_data: Path, tmp_path: Path) -> None:
+    """Two image streams of a real RLDS episode (written by the RLDS reader) as a frames table,
+    checked against the episode's rows."""
+    root = shared_data / "rlds-octo-debug" / "tests" / "debug_dataset" / "bridge_dataset" / "1.0.0"
+    if not root.is_dir():
+        pytest.skip(f"{root} is absent")
+    demos = ingest([root], format="rlds", options=ReadOptions(extra={"images": tmp_path / "img", "rate": 5.0}))
+    dp = tmp_path / "demos.parquet"
+    write_table(demos.df, demos.meta, dp)
+    n = int((demos.df["demo"] == "train/3").sum())
+    ep = tmp_path / "img" / "train" / "3"
+    t = ingest([ep / "0", ep / "1"], format="stereo-images",
+               options=ReadOptions(extra={"demo": "train/3", "rate": 5.0, "kinematics": dp}))
+    info = t.meta["demos"]["train/3"]
+    assert len(t.df) == n == info["kinematics_rows"]
+    assert info["frame_count_mismatch"] is None
+    assert info["image_size"] == [64, 64]
