@@ -168,6 +168,27 @@ def run_captured(fn: Callable[[T], R], item: T) -> tuple[R, list[tuple[int, str]
         logger.propagate = old_propagate
 
 
+def run_batch(fn: Callable[[T], R], items: list[T]) -> list[tuple[bool, Any, list[tuple[int, str]]]]:
+    """Call ``fn`` on each of ``items`` (one task of several items, in a worker).
+
+    Returns ``(ok, result or error, log records)`` per item; an error that is
+    not a surgcli error becomes a :class:`DataError` naming its type, so that
+    it travels back by pickle whatever it was.
+    """
+    out: list[tuple[bool, Any, list[tuple[int, str]]]] = []
+    for item in items:
+        try:
+            result, records = run_captured(fn, item)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException as exc:
+            err = exc if isinstance(exc, SurgError) else DataError(_message(exc))
+            out.append((False, err, []))
+            continue
+        out.append((True, result, records))
+    return out
+
+
 def _replay(records: list[tuple[int, str]]) -> None:
     for level, msg in records:
         log.log(level, msg)
@@ -213,11 +234,14 @@ def _describe(describe: Callable[[Any], str], item: Any, index: int) -> str:
 def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
                keep_going: bool = False, describe: Callable[[T], str] = str,
                on_progress: Callable[[int, int | None], None] | None = None,
-               failures: list[Failure] | None = None, window: int | None = None) -> Iterator[R]:
+               failures: list[Failure] | None = None, window: int | None = None,
+               chunk: int | None = None) -> Iterator[R]:
     """Apply ``fn`` to each item and yield the results in input order, lazily.
 
-    At most ``window`` items are in flight at once (default: twice the
-    workers, at least 4), so memory holds at most that many results.
+    Items go to workers in tasks of ``chunk`` items (default
+    :func:`chunk_size`: 1, or several when there are thousands), and at most
+    ``window`` items are in flight at once (default: two tasks per worker), so
+    memory holds at most that many results.
 
     Parameters
     ----------
@@ -256,12 +280,12 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
     address = resolve_scheduler(scheduler)
     driver = _Driver(total, keep_going, describe, on_progress, failures if failures is not None else [])
     if address is not None:
-        yield from _run_futures(fn, items, _DaskSubmitter(address), driver, window)
+        yield from _run_futures(fn, items, _DaskSubmitter(address), driver, window, chunk)
     elif n == 1 or (total is not None and total <= 1):
         yield from _run_serial(fn, items, driver)
     else:
         workers = n if total is None else min(n, total)
-        yield from _run_futures(fn, items, _PoolSubmitter(workers), driver, window)
+        yield from _run_futures(fn, items, _PoolSubmitter(workers), driver, window, chunk)
 
 
 def map_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, scheduler: str | None = None,
@@ -318,8 +342,8 @@ class _PoolSubmitter:
     def slots(self) -> int:
         return self.workers
 
-    def submit(self, fn: Any, item: Any, index: int) -> Any:
-        return self.pool.submit(run_captured, fn, item)
+    def submit(self, task: Any, fn: Any, batch: list[Any], index: int) -> Any:
+        return self.pool.submit(task, fn, batch)
 
     def result(self, fut: Any) -> Any:
         from concurrent.futures.process import BrokenProcessPool
@@ -350,8 +374,8 @@ class _DaskSubmitter:
     def slots(self) -> int:
         return int(sum(self.client.nthreads().values()) or 1)
 
-    def submit(self, fn: Any, item: Any, index: int) -> Any:
-        return self.client.submit(run_captured, fn, item, pure=False, key=f"surg-{self.run}-{index}")
+    def submit(self, task: Any, fn: Any, batch: list[Any], index: int) -> Any:
+        return self.client.submit(task, fn, batch, pure=False, key=f"surg-{self.run}-{index}")
 
     def result(self, fut: Any) -> Any:
         return fut.result()
@@ -371,44 +395,71 @@ class _WorkerDied(Exception):
     pass
 
 
+def chunk_size(total: int | None, slots: int) -> int:
+    """Items per task: 1, or enough to make about 16 tasks per worker slot (at most 64).
+
+    Several small items per task spare the per-task cost of a process pool or
+    of Dask (pickling, scheduling) when there are thousands of items.
+    """
+    if total is None:
+        return 1
+    return max(1, min(64, total // (16 * max(1, slots))))
+
+
 def _run_futures(fn: Callable[[T], R], items: Iterable[T], sub: Any, driver: _Driver,
-                 window: int | None) -> Iterator[R]:
-    """Submit items lazily, at most ``window`` in flight; yield results in input order."""
-    pending: deque[tuple[int, Any, Any]] = deque()
-    source = iter(enumerate(items))
+                 window: int | None, chunk: int | None = None) -> Iterator[R]:
+    """Submit tasks of ``chunk`` items lazily, at most ``window`` items in flight; yield results in order."""
+    pending: deque[tuple[int, list[Any], Any]] = deque()
+    source = iter(items)
     exhausted = False
+    nxt = 0
     finished = 0
+
+    def in_flight() -> int:
+        return sum(len(c) for _, c, _ in pending)
+
+    def completed() -> int:
+        return finished + sum(len(c) for _, c, f in pending if f.done())
+
     try:
-        limit = window or max(4, 2 * sub.slots())
+        slots = sub.slots()
+        size = chunk or chunk_size(driver.total, slots)
+        limit = max(window or 2 * slots * size, size, 4 if size == 1 and window is None else 1)
         while True:
-            while not exhausted and len(pending) < limit:
-                try:
-                    i, item = next(source)
-                except StopIteration:
+            while not exhausted and in_flight() < limit:
+                batch: list[Any] = []
+                for item in source:
+                    batch.append(item)
+                    if len(batch) >= size:
+                        break
+                if len(batch) < size:
                     exhausted = True
+                if not batch:
                     break
-                pending.append((i, item, sub.submit(fn, item, i)))
+                pending.append((nxt, batch, sub.submit(run_batch, fn, batch, nxt)))
+                nxt += len(batch)
             if not pending:
                 break
-            i, item, fut = pending.popleft()
+            first, batch, fut = pending.popleft()
             try:
-                result, records = sub.result(fut)
+                outcomes = sub.result(fut)
             except _WorkerDied:
-                raise DataError(f"{_describe(driver.describe, item, i)}: a worker process died "
+                raise DataError(f"{_describe(driver.describe, batch[0], first)}: a worker process died "
                                 "(out of memory, or killed); rerun with fewer --jobs") from None
             except (KeyboardInterrupt, SystemExit):
                 raise
-            except BaseException as exc:
-                finished += 1
-                sub.release(fut)
-                driver.failed(i, item, exc)
-                driver.progress(finished + sum(f.done() for _, _, f in pending))
-                continue
+            except BaseException as exc:  # the task itself failed (e.g. fn or an item not picklable)
+                outcomes = [(False, exc, [])] * len(batch)
             sub.release(fut)
-            finished += 1
-            _replay(records)
-            driver.progress(finished + sum(f.done() for _, _, f in pending))
-            yield result
+            for k, (ok, value, records) in enumerate(outcomes):
+                finished += 1
+                if not ok:
+                    driver.failed(first + k, batch[k], value)
+                    driver.progress(completed())
+                    continue
+                _replay(records)
+                driver.progress(completed())
+                yield value
     finally:
         sub.close([f for _, _, f in pending])
 

@@ -204,3 +204,33 @@ def test_an_iterator_is_consumed_lazily_within_the_window(jobs):
     seen: list = []
     parallel.map_items(known, iter(ITEMS), jobs=jobs, on_progress=lambda d, t: seen.append((d, t)))
     assert seen[-1] == (12, 12)  # map_items makes a list: the total is known
+
+
+def test_chunk_size():
+    assert parallel.chunk_size(None, 2) == 1
+    assert parallel.chunk_size(12, 2) == 1
+    assert parallel.chunk_size(2000, 2) == 62
+    assert parallel.chunk_size(10**6, 4) == 64
+
+
+@pytest.mark.parametrize("jobs", [2])
+def test_items_in_tasks_of_several_keep_order_failures_and_notes(jobs):
+    items = [f"item{i:03d}" for i in range(50)]
+    got = list(parallel.imap_items(known, items, jobs=jobs, chunk=7))
+    assert got == [known(i) for i in items]
+    failures: list = []
+    ok = list(parallel.imap_items(fragile, items, jobs=jobs, chunk=7, keep_going=True, failures=failures))
+    bad = [i for i in items if i.endswith(("3", "7"))]
+    assert ok == [i.upper() for i in items if i not in bad]
+    assert [(f.index, f.item) for f in failures] == [(items.index(b), b) for b in bad]
+    with pytest.raises(DataError, match=r"^item003: ValueError: cannot digest 3$"):
+        list(parallel.imap_items(fragile, items, jobs=jobs, chunk=7))
+    assert collect_notes(chatty, items[:20], jobs=jobs) == collect_notes(chatty, items[:20], jobs=1)
+
+
+def test_local_dask_cluster_with_tasks_of_several_items(cluster):
+    items = [f"item{i:03d}" for i in range(40)]
+    got = list(parallel.imap_items(known, items, scheduler=cluster, chunk=6))
+    assert got == [known(i) for i in items]
+    res = parallel.map_items(fragile, items, scheduler=cluster, keep_going=True)
+    assert [f.item for f in res.failures] == [i for i in items if i.endswith(("3", "7"))]
