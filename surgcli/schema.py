@@ -298,6 +298,7 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
             r = bad[0] + 1
             raise DataError(f"{source}: demo {demo[r]!r} row {r}: 'frame' is not strictly increasing")
         for arm in arms(df.columns):
+            _check_units(df, arm, source)
             for sp in (False, True):
                 qc = pose_columns(arm, setpoint=sp)[3:]
                 if not all(c in df.columns for c in qc):
@@ -326,6 +327,29 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
             r = order[bad[0] + 1]
             raise DataError(f"{source}: segment row {r} (demo {demo[r]!r}) overlaps the previous segment "
                             f"(start {start[r]} < stop {es[bad[0]]})")
+
+
+#: Largest plausible magnitudes in schema units: a surgical tool tip is within metres of its base, and a
+#: jaw opens less than a turn. Beyond them the source was almost surely in millimetres or degrees.
+MAX_POSITION_M = 10.0
+MAX_JAW_RAD = 2 * 3.141592653589793
+
+
+def _check_units(df: pd.DataFrame, arm: str, source: object) -> None:
+    """Refuse positions that are not metres and jaw angles that are not radians."""
+    import numpy as np
+
+    checks = [(c, MAX_POSITION_M, "m", "millimetres") for c in
+              (f"{arm}_{sp}{a}" for sp in ("", "sp_") for a in POSITION)] + \
+             [(c, MAX_JAW_RAD, "rad", "degrees") for c in (f"{arm}_jaw", f"{arm}_sp_jaw")]
+    for col, limit, unit, guess in checks:
+        if col not in df.columns:
+            continue
+        v = np.abs(df[col].to_numpy(dtype=float))
+        if v.size and np.nanmax(v, initial=0.0) > limit:
+            r = int(np.nanargmax(v))
+            raise DataError(f"{source}: row {r}: column {col!r} is {df[col].iloc[r]:.6g}, expected {unit} "
+                            f"(|value| <= {limit:g}); the source looks like it is in {guess}")
 
 
 def _dup(values: Any) -> Any:

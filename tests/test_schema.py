@@ -137,3 +137,15 @@ def test_not_parquet(tmp_path):
     p.write_text("hello")
     with pytest.raises(DataError, match="not a readable Parquet file"):
         read_table(p)
+
+
+@pytest.mark.parametrize("column, value, guess", [
+    ("psm1_x", 152.0, "millimetres"),
+    ("psm1_jaw", 45.0, "degrees"),
+])
+def test_wrong_units_refused(tmp_path, column, value, guess):
+    df = demos_df().assign(psm1_jaw=0.3)
+    df.loc[2, column] = value
+    with pytest.raises(DataError, match=rf"row 2: column '{column}' is {value:g}, expected .*{guess}"):
+        write_table(df, new_metadata("demonstrations"), tmp_path / "mm.parquet")
+    assert not (tmp_path / "mm.parquet").exists()

@@ -22,8 +22,10 @@
                       "rotation": {"type": "rotvec", "columns": ["setpoint_rx", "setpoint_ry", "setpoint_rz"]}}}
 
     ``time.unit`` is ``s``, ``ms``, ``us``, ``ns`` or ``index`` (then ``rate_hz`` is
-    required); ``rotation.type`` is ``quaternion`` (4 columns, x y z w), ``rotvec``
-    (axis-angle vector, rad) or ``matrix`` (9 columns, row-major).
+    required); an optional ``"units": {"position": "mm", "angle": "deg"}`` converts
+    positions (m, cm, mm) and jaw / joint angles (rad, deg) to schema units;
+    ``rotation.type`` is ``quaternion`` (4 columns, x y z w), ``rotvec`` (axis-angle
+    vector, rad) or ``matrix`` (9 columns, row-major).
 """
 
 from __future__ import annotations
@@ -77,8 +79,24 @@ def _read_csv(path: Path) -> Any:
         raise DataError(f"{path}: empty file (expected a CSV header and rows)") from None
     if len(df) == 0:
         raise DataError(f"{path}: header only, no data rows")
+    _check_field_counts(path, len(df.columns))
     df.columns = [c.strip() for c in df.columns]
     return df
+
+
+def _check_field_counts(path: Path, n_columns: int) -> None:
+    """Refuse rows with fewer fields than the header (pandas would pad them with NaN)."""
+    raw = path.read_bytes()
+    if b'"' in raw:
+        import csv
+
+        with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+            counts = [len(r) for r in csv.reader(fh) if r]
+    else:
+        counts = [ln.count(b",") + 1 for ln in raw.splitlines() if ln.strip()]
+    bad = next((i for i, c in enumerate(counts) if c != n_columns), None)
+    if bad is not None:
+        raise DataError(f"{path}:{bad + 1}: expected {n_columns} columns, found {counts[bad]}")
 
 
 def _numbers(df: Any, col: str, path: Path, lenient: bool = False) -> np.ndarray:
@@ -218,6 +236,10 @@ def _rotation(df: Any, path: Path, spec: dict[str, Any], lenient: bool) -> np.nd
                      f"matrix (9), got {kind!r} with {vals.shape[1]}")
 
 
+_LENGTH = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
+_ANGLE = {"rad": 1.0, "deg": 3.141592653589793 / 180.0}
+
+
 def frame_from_mapped_csv(path: Path, mapping: dict[str, Any], lenient: bool = False) -> tuple[Any, dict[str, Any]]:
     """Layout (c): schema columns from any CSV through a column map. Returns (rows, arm metadata)."""
     import pandas as pd
@@ -227,12 +249,19 @@ def frame_from_mapped_csv(path: Path, mapping: dict[str, Any], lenient: bool = F
     if not re.fullmatch(r"[a-z]+[0-9]*", arm):
         raise UsageError(f"{path}: column map needs an 'arm' name such as psm1, got {mapping.get('arm')!r}")
     t, tdesc = _time_seconds(df, path, mapping.get("time"), lenient)
+    units = mapping.get("units") or {}
+    to_m = _LENGTH.get(units.get("position", "m"))
+    to_rad = _ANGLE.get(units.get("angle", "rad"))
+    if to_m is None or to_rad is None:
+        raise UsageError(f"{path}: column map units: position is one of {', '.join(_LENGTH)}, angle one of "
+                         f"{', '.join(_ANGLE)}; got {units}")
     out: dict[str, Any] = {}
     for prefix, block in (("", mapping), ("sp_", mapping.get("setpoint") or {})):
         for field, col in (block.get("columns") or {}).items():
             if col not in df.columns:
                 raise UsageError(f"{path}: column map names {col!r}, which the CSV lacks")
-            out[f"{arm}_{prefix}{field}"] = _numbers(df, col, path, lenient)
+            scale = to_m if field in ("x", "y", "z") else to_rad if re.fullmatch(r"jaw|j[0-9]+", field) else 1.0
+            out[f"{arm}_{prefix}{field}"] = _numbers(df, col, path, lenient) * scale
         if block.get("rotation"):
             q = _rotation(df, path, block["rotation"], lenient)
             for k, a in enumerate("xyzw"):

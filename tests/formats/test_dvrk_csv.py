@@ -185,3 +185,53 @@ def test_bad_csvs(tmp_path: Path):
     g.write_text("a,b\n1,2\n")
     with pytest.raises(UsageError, match="give --column-map"):
         ingest([g])
+
+
+def _custom_csv(tmp_path: Path, scale_mm: bool) -> tuple[Path, Path]:
+    n = 20
+    t = np.arange(n) * 0.05
+    df = pd.DataFrame({"time": t, "px": (np.linspace(0.1, 0.12, n) * (1000 if scale_mm else 1)),
+                       "py": 0.0, "pz": 0.0, "jaw_deg": 30.0})
+    p = tmp_path / "c.csv"
+    df.to_csv(p, index=False)
+    mp = tmp_path / "c.map.json"
+    mapping = {"time": {"column": "time", "unit": "s"}, "arm": "psm1",
+               "columns": {"x": "px", "y": "py", "z": "pz", "jaw": "jaw_deg"}}
+    mp.write_text(json.dumps(mapping))
+    return p, mp
+
+
+def test_column_map_units_convert(tmp_path: Path):
+    p, mp = _custom_csv(tmp_path, scale_mm=True)
+    m = json.loads(mp.read_text())
+    m["units"] = {"position": "mm", "angle": "deg"}
+    mp.write_text(json.dumps(m))
+    out = ingest([p], options=ReadOptions(extra={"column_map": mp})).df
+    np.testing.assert_allclose(out["psm1_x"].to_numpy(), np.linspace(0.1, 0.12, 20))
+    np.testing.assert_allclose(out["psm1_jaw"].to_numpy(), np.deg2rad(30.0))
+
+
+def test_cli_bad_csv_inputs_exit_1_one_line_no_output(runner, tmp_path: Path):
+    from surgcli.cli import app
+
+    out = tmp_path / "o.parquet"
+    p, mp = _custom_csv(tmp_path, scale_mm=True)  # millimetres, but the map says nothing: wrong units
+    cases = [
+        (["ingest", str(p), "--column-map", str(mp), "-o", str(out)], 1, "looks like it is in millimetres"),
+    ]
+    ragged = tmp_path / "rec" / "PSM1-measured_cp.csv"
+    ragged.parent.mkdir()
+    ragged.write_text("%time,field.header.seq,field.header.stamp,field.header.frame_id,field.pose.position.x,"
+                      "field.pose.position.y,field.pose.position.z,field.pose.orientation.x,field.pose.orientation.y,"
+                      "field.pose.orientation.z,field.pose.orientation.w\n1,0,1,ECM,0,0,0,0,0,0,1\n2,0,2,ECM,0,0\n")
+    cases.append((["ingest", str(ragged.parent), "-o", str(out)], 1, "expected 11 columns, found 6"))
+    nan = tmp_path / "nan" / "PSM1-measured_cp.csv"
+    nan.parent.mkdir()
+    nan.write_text(ragged.read_text().replace("2,0,2,ECM,0,0\n", "2,0,2,ECM,nan,0,0,0,0,0,1\n"))
+    cases.append((["ingest", str(nan.parent), "-o", str(out)], 1, "expected a finite number, found NaN"))
+    for args, code, message in cases:
+        r = runner.invoke(app, args)
+        assert r.exit_code == code, (args, r.output)
+        lines = [ln for ln in r.stderr.splitlines() if ln.startswith("surg: error:")]
+        assert len(lines) == 1 and message in lines[0], r.stderr
+        assert not out.exists()
