@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -494,6 +494,76 @@ def read_table(path: str | os.PathLike[str], kind: str | Iterable[str] | None = 
     return Table(df=df, meta=meta)
 
 
+def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
+                demos_per_chunk: int = 64) -> Iterator[Table]:
+    """Read a table a chunk of whole demos at a time, validated as :func:`read_table` does.
+
+    Memory holds one chunk (and one Parquet row group or dataset partition), not
+    the table, so per-demo commands run over tables larger than memory. Standard
+    input cannot be streamed and is read whole, as one chunk.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A Parquet file, a partitioned dataset folder, or ``-``.
+    kind : str
+        The kind the caller accepts.
+    demos_per_chunk : int
+        Whole demos per chunk.
+
+    Yields
+    ------
+    Table
+        Rows of up to ``demos_per_chunk`` demos, with the table's metadata.
+    """
+    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from surgcli import partitioned
+    from surgcli.io import is_stdio
+
+    if is_stdio(path) or kind == "segments":
+        yield read_table(path, kind=kind)
+        return
+    src = str(path)
+    if not os.path.exists(path):
+        raise UsageError(f"{src}: no such file")
+    try:
+        meta = partitioned.read_meta(path)
+        names = pq.read_schema(path).names if not os.path.isdir(path) else None
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+    if not meta:
+        guessed = guess_kind(names or [])
+        meta = new_metadata(guessed or kind)
+    check_version(meta, src)
+    if meta.get("kind") != kind:
+        raise DataError(f"{src}: expected a {kind} table, found {meta.get('kind')}")
+    seen: set[str] = set()
+    buf: list[pd.DataFrame] = []
+
+    def flush() -> Table:
+        df = pd.concat(buf, ignore_index=True) if len(buf) > 1 else buf[0].reset_index(drop=True)
+        table = validate_arrow(pa.Table.from_pandas(df, preserve_index=False), kind, src)
+        out = table.to_pandas()
+        validate_frame(out, kind, src)
+        return Table(df=out, meta=meta)
+
+    for demo, rows in partitioned.iter_demos(path):
+        if demo in seen:
+            raise DataError(f"{src}: rows of a demo must be contiguous; demo {demo!r} appears in several runs")
+        seen.add(demo)
+        buf.append(rows)
+        if len(buf) >= demos_per_chunk:
+            yield flush()
+            buf = []
+    if buf:
+        yield flush()
+    elif not seen:
+        yield read_table(path, kind=kind)  # an empty table: validated whole (it is small)
+
+
 def to_arrow(df: pd.DataFrame, meta: dict[str, Any], source: object = "<output>") -> pa.Table:
     """Validate ``df`` against ``meta['kind']`` and convert it to Arrow with metadata."""
     import pyarrow as pa
@@ -532,9 +602,12 @@ def write_table(df: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike[
 
         partitioned.write_dataset(df, meta, path)
         return
+    from surgcli.partitioned import ROW_GROUP_ROWS
+
     table = to_arrow(df, meta, path)
     with atomic_output(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+        # bounded row groups, so that readers can stream the file (iter_chunks)
+        pq.write_table(table, tmp, compression="zstd", row_group_size=ROW_GROUP_ROWS)
 
 
 def json_default(o: Any) -> Any:

@@ -167,3 +167,35 @@ def test_stdin_to_stdout(runner, demos: Path):
     table = pq.read_table(io.BytesIO(r.stdout_bytes))
     assert b"surgcli" in table.schema.metadata
     assert table.num_rows == len(segment(read_table(demos).df, "annotations"))
+
+
+def test_segment_streams_chunks_of_demos_with_the_same_result(tmp_path, monkeypatch):
+    """A table of many demos is segmented chunk by chunk (bounded memory), equal to one pass."""
+    import numpy as np
+    import pandas as pd
+
+    from surgcli import schema
+    from surgcli.cli import app as cli_app
+    from surgcli.schema import iter_chunks, new_metadata, read_table, write_table
+    from typer.testing import CliRunner
+
+    rng = np.random.default_rng(3)
+    frames = []
+    for d in range(9):
+        n = 40
+        labels = np.repeat(["G1", "G2", "G3", "G4"], n // 4)
+        frames.append(pd.DataFrame({"demo": f"d{d}", "frame": np.arange(n), "t": np.arange(n) / 30.0,
+                                    "psm1_x": rng.normal(0, 0.01, n), "gesture": labels}))
+    demos = tmp_path / "demos.parquet"
+    write_table(pd.concat(frames, ignore_index=True), new_metadata("demonstrations"), demos)
+    chunks = list(iter_chunks(demos, demos_per_chunk=4))
+    assert [c.df["demo"].nunique() for c in chunks] == [4, 4, 1]
+    whole = tmp_path / "whole.parquet"
+    runner = CliRunner()
+    assert runner.invoke(cli_app, ["segment", str(demos), "--method", "annotations", "-o", str(whole)]).exit_code == 0
+    original = schema.iter_chunks
+    monkeypatch.setattr(schema, "iter_chunks", lambda p, kind, demos_per_chunk=2: original(p, kind, 2))
+    chunked = tmp_path / "chunked.parquet"
+    assert runner.invoke(cli_app, ["segment", str(demos), "--method", "annotations", "-o", str(chunked)]).exit_code == 0
+    pd.testing.assert_frame_equal(read_table(whole).df, read_table(chunked).df)
+    assert len(read_table(chunked).df) == 9 * 4
