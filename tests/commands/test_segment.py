@@ -173,11 +173,11 @@ def test_segment_streams_chunks_of_demos_with_the_same_result(tmp_path, monkeypa
     """A table of many demos is segmented chunk by chunk (bounded memory), equal to one pass."""
     import numpy as np
     import pandas as pd
+    from typer.testing import CliRunner
 
     from surgcli import schema
     from surgcli.cli import app as cli_app
     from surgcli.schema import iter_chunks, new_metadata, read_table, write_table
-    from typer.testing import CliRunner
 
     rng = np.random.default_rng(3)
     frames = []
