@@ -555,36 +555,31 @@ def phase_bounds(signal: np.ndarray, params: PhaseParams | None = None) -> list[
     close_runs = _runs_of(is_closed, k)
     open_runs = _runs_of(is_open, k)
     out: list[tuple[int, int, str]] = []
-    pos = 0
 
     def add(a: int, b: int, lab: str) -> None:
         if b > a:
             out.append((a, b, lab))
 
+    def step(pos: int, runs: np.ndarray, other: np.ndarray, before: str, during: str) -> int:
+        """Label from ``pos`` to the end of the next run: ``before`` up to the last ``other``
+        frame ahead of the run, ``during`` from there; the frame after, or ``n`` at the end."""
+        i = np.searchsorted(runs, pos)
+        if i == len(runs):
+            add(pos, n, before)
+            return n
+        r = int(runs[i])
+        seen = np.flatnonzero(other[pos:r])
+        onset = pos + int(seen[-1]) + 1 if len(seen) else pos
+        end = min(r + k, n)
+        add(pos, onset, before)
+        add(onset, end, during)
+        return end
+
+    pos = 0
     while pos < n:
-        i = np.searchsorted(close_runs, pos)
-        if i == len(close_runs):
-            add(pos, n, "align")
-            break
-        c0 = int(close_runs[i])
-        opened = np.flatnonzero(is_open[pos:c0])
-        g0 = pos + int(opened[-1]) + 1 if len(opened) else pos
-        g1 = min(c0 + k, n)
-        add(pos, g0, "align")
-        add(g0, g1, "grasp")
-        if g1 >= n:
-            break
-        j = np.searchsorted(open_runs, g1)
-        if j == len(open_runs):
-            add(g1, n, "transfer")
-            break
-        o0 = int(open_runs[j])
-        shut = np.flatnonzero(is_closed[g1:o0])
-        r0 = g1 + int(shut[-1]) + 1 if len(shut) else g1
-        r1 = min(o0 + k, n)
-        add(g1, r0, "transfer")
-        add(r0, r1, "release")
-        pos = r1
+        pos = step(pos, close_runs, is_open, "align", "grasp")
+        if pos < n:
+            pos = step(pos, open_runs, is_closed, "transfer", "release")
     return out
 
 
