@@ -626,14 +626,13 @@ def _arc_ends(view: CurveView) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @dataclass
-class NeedlePose:
-    """Needle pose in the left-camera frame (metres)."""
+class _CurvePose:
+    """Pose of a circle fitted to a curve seen in both views, left-camera frame (metres)."""
 
     center: np.ndarray
     radius: float
     rotation: np.ndarray
     normal: np.ndarray
-    end_points: np.ndarray
     n_points: int
     rms_residual_m: float
     points: np.ndarray
@@ -643,6 +642,13 @@ class NeedlePose:
     @property
     def quaternion(self) -> np.ndarray:
         return _quat(self.rotation)
+
+
+@dataclass
+class NeedlePose(_CurvePose):
+    """Needle pose in the left-camera frame (metres)."""
+
+    end_points: np.ndarray
 
     @property
     def view_angle_deg(self) -> float:
@@ -659,22 +665,8 @@ class NeedlePose:
 
 
 @dataclass
-class CirclePose:
+class CirclePose(_CurvePose):
     """Pattern circle in the left-camera frame (metres)."""
-
-    center: np.ndarray
-    radius: float
-    rotation: np.ndarray
-    normal: np.ndarray
-    n_points: int
-    rms_residual_m: float
-    points: np.ndarray
-    circle: Circle3D
-    views: tuple[CurveView, CurveView]
-
-    @property
-    def quaternion(self) -> np.ndarray:
-        return _quat(self.rotation)
 
     def to_json(self) -> dict[str, Any]:
         return {"target": "circle", "units": "m", "frame": "left camera (x right, y down, z forward)",
