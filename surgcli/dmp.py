@@ -1050,12 +1050,7 @@ def _pose(values: Sequence[float] | FloatArray | None, sizes: tuple[int, ...], o
 @dataclass
 class _Plan:
     action: ActionDescriptor
-    w_lin: FloatArray
-    w_rot: FloatArray
-    start_lin: FloatArray
-    goal_lin: FloatArray
-    start_q: FloatArray
-    goal_q: FloatArray
+    dmp: BatchFit  # a batch of one
     frame: FloatArray
     tau: float
     steps: int
@@ -1118,13 +1113,15 @@ def _plan(action: ActionDescriptor, start: FloatArray | None, goal: FloatArray |
     if not tau > 0:
         raise UsageError(f"duration: expected a positive number of seconds, got {tau}")
     steps = max(1, int(round(tau / dt)))
-    return _Plan(action, np.concatenate([wp, wg], axis=1), action.weights_orientation,
-                 np.append(s_pos, s_g), np.append(g_pos, g_g), s_q, g_q, fr, tau, steps)
+    dmp = BatchFit(w_lin=np.concatenate([wp, wg], axis=1)[None], w_rot=action.weights_orientation[None],
+                   start_lin=np.append(s_pos, s_g)[None], goal_lin=np.append(g_pos, g_g)[None],
+                   start_q=s_q[None], goal_q=g_q[None])
+    return _Plan(action, dmp, fr, tau, steps)
 
 
 def _run(plan: _Plan, gains: Gains) -> dict[str, FloatArray]:
-    r = rollout_batch(plan.w_lin[None], plan.w_rot[None], plan.start_lin[None], plan.goal_lin[None],
-                      plan.start_q[None], plan.goal_q[None], plan.steps, gains)
+    d = plan.dmp
+    r = rollout_batch(d.w_lin, d.w_rot, d.start_lin, d.goal_lin, d.start_q, d.goal_q, plan.steps, gains)
     pos, quat = _to_world(plan.frame, r.lin[0, :, :3], r.quat[0])
     qf = np.broadcast_to(plan.frame[3:], pos.shape[:-1] + (4,))
     vel = quat_rotate(qf, r.dlin[0, :, :3]) / plan.tau
