@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from surgcli.errors import DataError
-from surgcli.kinematics import clean_timebase, make_continuous, slerp
+from surgcli.kinematics import clean_timebase, interp_linear, make_continuous, slerp
 
 log = logging.getLogger("surgcli")
 
@@ -519,8 +519,7 @@ def resample(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, tolerance
                     r = rows[good]
                     out[r] = slerp(t_src[ok], v[ok], t_dst[r])
         else:
-            h = ((t_dst[interp] - t_src[ic[interp]]) / span[interp])[:, None]
-            out[interp] = v[ic[interp]] * (1.0 - h) + v[ic[interp] + 1] * h
+            out[interp] = interp_linear(t_src, v, t_dst[interp])
     rest = ~exact & ~interp
     if rest.any():
         r = np.flatnonzero(rest)
