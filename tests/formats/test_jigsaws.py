@@ -72,6 +72,12 @@ def test_every_real_trial(real, jigsaws_root: Path, trial: str):
         assert info["skill"] is None and info["grs"] is None
 
 
+def test_real_trials_are_every_kinematics_file(jigsaws_root: Path):
+    """REAL_TRIALS names every kinematics file in the shared data, so the test above covers each file."""
+    found = sorted(p.stem for p in jigsaws_root.glob("*/kinematics/AllGestures/*.txt"))
+    assert found == sorted(REAL_TRIALS)
+
+
 def test_ground_truth_from_source_md(real):
     assert real.meta["demos"]["Suturing_B002"]["skill"] == "N" and real.meta["demos"]["Suturing_B002"]["grs"] == 17
     assert real.meta["demos"]["Suturing_D005"]["skill"] == "E" and real.meta["demos"]["Suturing_D005"]["grs"] == 15
