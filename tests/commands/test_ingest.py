@@ -80,6 +80,20 @@ def test_bad_input_exit_1_one_line_no_output(runner, sample_data: Path, tmp_path
     assert [p.name for p in tmp_path.iterdir() if p.suffix == ".tmp"] == []
 
 
+def test_trials_without_transcription_or_meta_row_ingest_with_a_note(runner, jigsaws_root: Path, tmp_path: Path):
+    """Suturing_H002 and Knot_Tying_I004 have neither: null gestures, null skill, one note each on stderr."""
+    out = tmp_path / "real.parquet"
+    r = runner.invoke(app, ["ingest", str(jigsaws_root), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    t = read_table(out)
+    for trial in ("Suturing_H002", "Knot_Tying_I004"):
+        assert f"surg: note: {trial}: no transcription; gestures are null" in r.stderr
+        assert f"surg: note: {trial}: no meta-file row; skill and GRS are null" in r.stderr
+        assert t.df.loc[t.df["demo"] == trial, "gesture"].isna().all()
+        assert t.meta["demos"][trial]["skill"] is None and t.meta["demos"][trial]["grs"] is None
+    assert "Suturing_D005: no transcription" not in r.stderr
+
+
 def test_lenient_reports_counts(runner, sample_data: Path, tmp_path: Path):
     task = _trial_copy(sample_data, tmp_path)
     f = task / "transcriptions" / "Suturing_B001.txt"
