@@ -83,6 +83,12 @@ def test_transform_stamped_layout(bag: Path, tmp_path: Path):
     a = ingest([d])
     b = ingest([d / "PSM2-measured_cp.csv"])
     np.testing.assert_array_equal(a.df["psm2_x"].to_numpy(), b.df["psm2_x"].to_numpy())
+    # the TransformStamped columns carry the same values as the PoseStamped export of the same bag
+    p = tmp_path / "pose"
+    write_echo_csvs(bag, p)
+    ref = ingest([p / "PSM2-measured_cp.csv"]).df
+    pose = ["stamp_ns", "psm2_x", "psm2_y", "psm2_z", "psm2_qx", "psm2_qy", "psm2_qz", "psm2_qw"]
+    np.testing.assert_array_equal(b.df[pose].to_numpy(), ref[pose].to_numpy())
 
 
 def test_repeated_and_backwards_stamps_counted(tmp_path: Path, caplog):
