@@ -54,6 +54,29 @@ def test_foreign_table_without_metadata_is_accepted(tmp_path):
     assert t.df["index"].tolist() == [0, 1] and t.df["method"].tolist() == ["unknown"] * 2
 
 
+@pytest.mark.parametrize("writer", ["polars", "duckdb"])
+def test_table_written_by_polars_or_duckdb_is_accepted(tmp_path, writer):
+    pytest.importorskip(writer, reason=f"{writer} is not installed (optional)")
+    src = tmp_path / "src.parquet"
+    demos_df().to_parquet(src)
+    seg_src = tmp_path / "seg_src.parquet"
+    pd.DataFrame({"demo": ["a", "a"], "label": ["G1", "G2"], "start": [0, 3], "stop": [3, 5]}).to_parquet(seg_src)
+    p, s = tmp_path / f"{writer}.parquet", tmp_path / f"{writer}_seg.parquet"
+    if writer == "polars":
+        import polars as pl
+
+        pl.read_parquet(src).write_parquet(p)
+        pl.read_parquet(seg_src).write_parquet(s)
+    else:
+        import duckdb
+
+        duckdb.sql(f"COPY (SELECT * FROM read_parquet('{src}')) TO '{p}' (FORMAT parquet)")
+        duckdb.sql(f"COPY (SELECT * FROM read_parquet('{seg_src}')) TO '{s}' (FORMAT parquet)")
+    t = read_table(p)
+    assert t.kind == "demonstrations" and len(t.df) == len(demos_df())
+    assert read_table(s, kind="segments").df["index"].tolist() == [0, 1]
+
+
 def _write_raw(df: pd.DataFrame, path, meta: dict | None) -> None:
     table = pa.Table.from_pandas(df, preserve_index=False)
     if meta is not None:
