@@ -39,6 +39,7 @@ import numpy as np
 
 from surgcli.errors import DataError
 from surgcli.kinematics import clean_timebase, interp_linear, make_continuous, slerp
+from surgcli.schema import arm_field_order
 
 log = logging.getLogger("surgcli")
 
@@ -736,27 +737,10 @@ def demo_from_streams(name: str, streams: list[Stream], where: str, options: Any
                 notes=notes)
 
 
-_FIELD_ORDER = ["x", "y", "z", "qx", "qy", "qz", "qw", "vx", "vy", "vz", "wx", "wy", "wz", "jaw"]
-
-
 def _order_columns(cols: list[str]) -> list[str]:
-    """Arm columns in schema order: pose, velocity, jaw, setpoints, joints."""
-    def key(c: str) -> tuple[int, int]:
-        fld = c.split("_", 1)[1]
-        sp = fld.startswith("sp_")
-        f = fld[3:] if sp else fld
-        if f in _FIELD_ORDER:
-            return (1 if sp else 0, _FIELD_ORDER.index(f))
-        m = re.match(r"^(j|jv|jf)([0-9]+)$", f)
-        if m:
-            return (5 if sp else 2 + ("j", "jv", "jf").index(m[1]), int(m[2]))
-        return (6, 0)
-    firsts: list[str] = []
-    for c in cols:
-        a = c.split("_", 1)[0]
-        if a not in firsts:
-            firsts.append(a)
-    return sorted(cols, key=lambda c: (firsts.index(c.split("_", 1)[0]), *key(c)))
+    """Arm columns grouped by arm (in order of first appearance), each arm's in schema order."""
+    firsts = list(dict.fromkeys(c.split("_", 1)[0] for c in cols))
+    return sorted(cols, key=lambda c: (firsts.index(c.split("_", 1)[0]), arm_field_order(c.split("_", 1)[1])))
 
 
 def select_topics(found: list[tuple[str, str, int]]) -> tuple[list[str], list[str]]:
