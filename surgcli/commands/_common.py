@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -86,7 +87,19 @@ def check_binary_stdout(output: str) -> None:
 
 def echo_json(obj: Any) -> None:
     """Write ``obj`` as indented JSON to stdout."""
-    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
+    sys.stdout.write(_json_text(obj))
+
+
+def write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Write ``obj`` as :func:`echo_json` does, atomically to ``path`` (``-``: stdout)."""
+    from surgcli.io import atomic_output
+
+    with atomic_output(path) as tmp:
+        tmp.write_text(_json_text(obj))
+
+
+def _json_text(obj: Any) -> str:
+    return json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n"
 
 
 def _default(o: Any) -> Any:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from surgcli.commands._common import echo_json, handle_errors
+from surgcli.commands._common import echo_json, handle_errors, write_json
 
 
 def _board(text: str) -> tuple[int, int]:
@@ -50,16 +50,11 @@ def calibrate_stereo_cli(
              f"{calib.baseline * 1000:.2f} mm")
     write_opencv(calib, output)
     if report is not None:
-        import json
-
-        from surgcli.io import atomic_output
-
         doc = {"units": "m", "rms_px": rep.rms, "rms_left_px": rep.rms_left, "rms_right_px": rep.rms_right,
                "threshold_px": rep.threshold_px, "baseline_m": calib.baseline,
                "pairs": [{"left": p.left, "right": p.right, "found": p.found, "error_left_px": p.error_left,
                           "error_right_px": p.error_right, "used": p.used, "reason": p.reason} for p in rep.pairs]}
-        with atomic_output(report) as tmp:
-            tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(report, doc)
 
 
 @handle_errors
@@ -72,11 +67,9 @@ def calibrate_pnp_cli(
     output: str = typer.Option("-", "-o", "--output", help="JSON file to write, - for stdout."),
 ) -> None:
     """Camera-from-base transform by PnP (EPnP, then iterative refinement); reports the reprojection error."""
-    import json
     import logging
 
     from surgcli.calibration import camera_from_base, read_camera, read_pnp_points
-    from surgcli.io import atomic_output
     from surgcli.kinematics import quat_from_matrix
 
     pts, px = read_pnp_points(points)
@@ -93,5 +86,4 @@ def calibrate_pnp_cli(
     if output == "-":
         echo_json(doc)
         return
-    with atomic_output(output) as tmp:
-        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(output, doc)

@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from surgcli.commands._common import check_binary_stdout, echo_json, handle_errors, print_table, track
+from surgcli.commands._common import check_binary_stdout, echo_json, handle_errors, print_table, track, write_json
 from surgcli.commands._scale import keep_going_option, scheduler_option
 
 
@@ -95,7 +95,7 @@ def triangulate_cli(
         doc = res.to_json()
         doc["calib"] = cal.source
         if output != "-":
-            _write_json(output, doc)
+            write_json(output, doc)
         elif json_:
             echo_json(doc)
         else:
@@ -131,16 +131,6 @@ def triangulate_cli(
         from surgcli.parallel import check_failures
 
         check_failures(skipped, None, "frames")
-
-
-def _write_json(path: str, doc: dict) -> None:
-    import json
-
-    from surgcli.commands._common import _default
-    from surgcli.io import atomic_output
-
-    with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps(doc, indent=2, default=_default) + "\n")
 
 
 def _write_png(path: Path, img: Any) -> None:
