@@ -126,6 +126,33 @@ def test_usage_errors_exit_2(runner, tmp_path: Path, args, code, message):
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path: Path):
+    empty = tmp_path / "k.txt"
+    empty.write_text("")
+    out = tmp_path / "o.parquet"
+    base = [sys.executable, "-m", "surgcli"]
+    args = ["ingest", str(empty), "--format", "jigsaws", "-o", str(out)]
+    plain = subprocess.run([*base, *args], capture_output=True, text=True)
+    assert plain.returncode == 1 and "Traceback" not in plain.stderr
+    assert plain.stderr.strip().splitlines() == [f"surg: error: {empty}: empty kinematics file "
+                                                 "(expected 76 numbers per line)"]
+    debug = subprocess.run([*base, "--debug", *args], capture_output=True, text=True)
+    assert debug.returncode == 1 and "Traceback (most recent call last)" in debug.stderr
+    assert "DataError" in debug.stderr and not out.exists()
+
+
+def test_info_of_a_segments_table(runner, sample_data: Path, tmp_path: Path):
+    demos, seg = tmp_path / "d.parquet", tmp_path / "s.parquet"
+    assert runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(demos)]).exit_code == 0
+    assert runner.invoke(app, ["segment", str(demos), "--method", "annotations", "-o", str(seg)]).exit_code == 0
+    r = runner.invoke(app, ["info", str(seg), "--json"])
+    assert r.exit_code == 0, r.output
+    info = json.loads(r.stdout)
+    segs = read_table(seg, kind="segments").df
+    assert info["kind"] == "segments" and info["segments"] == len(segs) == sum(info["labels"].values())
+    assert info["demos"] == segs["demo"].nunique() and info["methods"] == ["annotations"]
+
+
 def test_unknown_option_is_usage_error(runner):
     assert runner.invoke(app, ["ingest", "--no-such-option"]).exit_code == 2
 
