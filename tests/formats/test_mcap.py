@@ -176,6 +176,36 @@ def test_unchunked_mcap_uses_library_path(tmp_path):
     pd.testing.assert_frame_equal(d1.drop(columns="demo"), d2.drop(columns="demo"))
 
 
+def test_split_crtk_bag_without_metadata_equals_the_whole_bag(tmp_path):
+    """A CRTK recording split over two .mcap files, no metadata.yaml: one demo, the same table as one file."""
+    from mcap.writer import Writer
+
+    rec = psm_recording(n=40)
+    whole = write_bag(tmp_path / "whole", rec["topics"], ros1=False)
+    msgs = sorted(mcap_fmt.iter_raw(mcap_fmt.bag_files(whole), None), key=lambda m: m[2])
+    split = tmp_path / "split"
+    split.mkdir()
+    half = len(msgs) // 2
+    for k, part in enumerate((msgs[:half], msgs[half:])):
+        with open(split / f"split_{k}.mcap", "wb") as f:
+            w = Writer(f)
+            w.start(profile="ros2", library="test")
+            ids: dict[str, int] = {}
+            for topic, ty, log, data in part:
+                if topic not in ids:
+                    sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
+                    ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+                w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
+            w.finish()
+    assert not (split / "metadata.yaml").exists()
+    items = McapFormat().plan([split], ReadOptions())
+    assert len(items) == 1 and [p.name for p in items[0].paths] == ["split_0.mcap", "split_1.mcap"]
+    a, b = ingest([whole]).df, ingest([split]).df
+    assert b["demo"].unique().tolist() == ["split"] and len(b) == 40
+    pd.testing.assert_frame_equal(a.drop(columns="demo"), b.drop(columns="demo"))
+    np.testing.assert_array_equal(b["stamp_ns"], rec["truth"]["stamps"])
+
+
 def test_truncated_mcap_exit_1(tmp_path, runner):
     rec = psm_recording(n=40)
     folder = write_bag(tmp_path / "bag", rec["topics"], ros1=False)
