@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from surgcli.errors import DataError, UsageError
+from surgcli.kinematics import nearest_rotation
 
 log = logging.getLogger("surgcli")
 
@@ -765,9 +766,7 @@ def calibrate_stereo(left: str | list[str], right: str | list[str], board: tuple
             Rs.append(Ri)
             Ts.append(tr[k].ravel() - Ri @ tl[k].ravel())
         Tm = np.median(np.array(Ts), axis=0)
-        Rm = np.median(np.array(Rs), axis=0)
-        u, _, vt = np.linalg.svd(Rm)
-        Rm = u @ vt
+        Rm = nearest_rotation(np.median(np.array(Rs), axis=0)[None])[0]
         ang = np.array([np.degrees(np.arccos(np.clip((np.trace(Rm.T @ Ri) - 1) / 2, -1, 1))) for Ri in Rs])
         dt = np.linalg.norm(np.array(Ts) - Tm, axis=1) / max(float(np.linalg.norm(Tm)), 1e-12)
         bad_pose = [sel[k] for k in range(len(sel))
