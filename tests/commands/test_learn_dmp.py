@@ -134,3 +134,41 @@ def test_learn_to_stdout_is_json(runner, synth):
     assert r.exit_code == 0, r.stderr
     d = json.loads(r.stdout)
     assert d["schema"] == "surgcli.action-library" and [a["name"] for a in d["actions"]] == ["demo0/0", "demo0/1"]
+
+
+def test_objects_table_from_triangulate(runner, sample_data, tmp_path):
+    """`surg triangulate` over frames writes an objects table that `learn-dmp --objects` reads as it is."""
+    import pandas as pd
+    from scipy.spatial.transform import Rotation
+
+    from surgcli.schema import read_table
+    from tests.dmp_fixtures import demos_table, smooth_segment
+
+    seq = sample_data / "stereo" / "seq"
+    objs = tmp_path / "objects.parquet"
+    r = runner.invoke(app, ["triangulate", str(seq / "left"), str(seq / "right"), "--calib",
+                            str(sample_data / "stereo" / "calib.yaml"), "-o", str(objs)])
+    assert r.exit_code == 0, r.stderr
+    table = read_table(objs, kind="objects").df
+    assert set(table["demo"]) == {"seq"} and table["ok"].all() and len(table) == 4
+    # a 30 Hz demo named like the recording; its segment starts at frame 2 (t = 2/30 s, the objects' frame 2)
+    demos, _ = demos_table([smooth_segment(n=30, tau=29 / 30)], name="seq")
+    segs = pd.DataFrame({"demo": ["seq"], "index": [0], "label": ["G1"], "start": [2], "stop": [30],
+                         "method": ["x"]})
+    d, s = tmp_path / "demos.parquet", tmp_path / "segments.parquet"
+    write_table(demos, {"kind": "demonstrations"}, d)
+    write_table(segs, {"kind": "segments"}, s)
+    out = tmp_path / "lib.json"
+    r = runner.invoke(app, ["learn-dmp", str(d), str(s), "--objects", str(objs), "--target", "G1=needle",
+                            "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    (a,) = read_library(out).actions
+    assert a.target_object == "needle" and a.frame_name == "needle"
+    row = table[table["frame"] == 2].iloc[0]
+    np.testing.assert_allclose(a.frame_pose[:3], row[["x", "y", "z"]].to_numpy(float), atol=1e-12)
+    q = row[["qx", "qy", "qz", "qw"]].to_numpy(float)
+    assert (Rotation.from_quat(a.frame_pose[3:]) * Rotation.from_quat(q).inv()).magnitude() < 1e-9
+    # without --frame the rollout is back in world coordinates, starting at the demo's frame 2
+    roll = dmp.rollout(a)
+    world = demos[demos["frame"] == 2][["psmr_x", "psmr_y", "psmr_z"]].to_numpy()[0]
+    np.testing.assert_allclose(roll[["psmr_x", "psmr_y", "psmr_z"]].to_numpy()[0], world, atol=1e-9)
