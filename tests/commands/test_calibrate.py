@@ -49,6 +49,23 @@ def test_calibrate_stereo_bad_usage(runner, tmp_path: Path) -> None:
     assert not out.exists()
 
 
+
+def test_calibrate_stereo_bad_data(runner, tmp_path: Path) -> None:
+    import cv2
+
+    for k in range(3):
+        cv2.imwrite(str(tmp_path / f"blank{k}.png"), np.full((48, 64), 128, np.uint8))
+    out = tmp_path / "s.yaml"
+    r = runner.invoke(app, ["calibrate-stereo", "--left", str(tmp_path / "blank*.png"), "--right",
+                            str(tmp_path / "blank*.png"), "--board", "9x6", "--square", "0.025", "-o", str(out)])
+    assert r.exit_code == 1 and "board 9x6 found in 0 of 3 pairs" in _err_line(r)
+    assert not out.exists()
+    (tmp_path / "broken.png").write_bytes(b"not an image")
+    r = runner.invoke(app, ["calibrate-stereo", "--left", str(tmp_path / "broken.png"), "--right",
+                            str(tmp_path / "blank0.png"), "--board", "9x6", "--square", "0.025", "-o", str(out)])
+    assert r.exit_code == 1 and "broken.png: not a readable image" in _err_line(r)
+    assert not out.exists()
+
 @pytest.fixture()
 def pnp_case(tmp_path: Path) -> dict:
     rig = default_rig(size=(640, 480))
