@@ -98,6 +98,23 @@ def test_bad_data(runner, tmp_path: Path, text, msg):
     assert not out.exists()
 
 
+
+@pytest.mark.parametrize("kind,extra,msg", [
+    ("grey", [], "expected a binary mask (black and white)"),
+    ("black", [], "no white"),
+    ("grey", ["--hsv-low", "100,200,200", "--hsv-high", "110,255,255"], "no pixel lies in the HSV range"),
+])
+def test_bad_images(runner, tmp_path: Path, kind, extra, msg):
+    p = tmp_path / f"{kind}.png"
+    cv2.imwrite(str(p), np.full((50, 50), 128 if kind == "grey" else 0, dtype=np.uint8))
+    out = tmp_path / "o.png"
+    r = runner.invoke(app, ["score-cut", str(p), "--scale", "1e-3", "--center", "0.025,0.025", *extra,
+                            "--overlay", str(out)])
+    assert r.exit_code == 1
+    assert msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in r.output
+    assert not out.exists()
+
 def test_bad_overlay_name(runner, tmp_path: Path):
     r = runner.invoke(app, ["score-cut", str(ring_csv(tmp_path / "c.csv", 25.0, n=64)), "--center", "0,0",
                             "--overlay", str(tmp_path / "o.gif")])
