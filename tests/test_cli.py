@@ -36,3 +36,17 @@ def test_every_command_is_in_the_readme():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for args in _all_commands()[1:]:
         assert f"surg {' '.join(args)}" in readme, f"surg {' '.join(args)} is not in the README tour"
+
+
+def test_tables_are_rich_on_a_terminal_and_tab_separated_otherwise(capsys, monkeypatch):
+    import sys
+
+    from surgcli.commands._common import print_table
+
+    print_table("scores", ["metric", "value"], [["edit", 87.5], ["f1@10", 90.0]])
+    assert capsys.readouterr().out == "# scores\nmetric\tvalue\nedit\t87.5\nf1@10\t90\n"
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    print_table("scores", ["metric", "value"], [["edit", 87.5], ["f1@10", 90.0]])
+    out = capsys.readouterr().out
+    assert "scores" in out and "edit" in out and "87.5" in out
+    assert "\t" not in out and any(ch in out for ch in "┃│━─")  # a rich table, drawn with box characters
