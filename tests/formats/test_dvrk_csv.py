@@ -241,3 +241,22 @@ def test_cli_bad_csv_inputs_exit_1_one_line_no_output(runner, tmp_path: Path):
         lines = [ln for ln in r.stderr.splitlines() if ln.startswith("surg: error:")]
         assert len(lines) == 1 and message in lines[0], r.stderr
         assert not out.exists()
+
+
+def test_arm_and_topic_options_for_a_file_whose_name_says_neither(runner, sample_data: Path, tmp_path: Path):
+    from surgcli.cli import app
+    from surgcli.schema import read_table
+
+    src = sample_data / "dvrk_csv" / "PSM1-measured_cp.csv"
+    rec = tmp_path / "rec.csv"
+    rec.write_bytes(src.read_bytes())
+    out = tmp_path / "o.parquet"
+    r = runner.invoke(app, ["ingest", str(rec), "-o", str(out)])
+    assert r.exit_code == 2 and "give --arm and --topic" in r.stderr and not out.exists()
+    r = runner.invoke(app, ["ingest", str(rec), "--arm", "PSM1", "--topic", "bogus", "-o", str(out)])
+    assert r.exit_code == 2 and "topic 'bogus' is not one surgcli reads" in r.stderr and not out.exists()
+    r = runner.invoke(app, ["ingest", str(rec), "--arm", "PSM1", "--topic", "measured_cp", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    got = read_table(out).df.drop(columns="demo")
+    want = ingest([src]).df.drop(columns="demo")
+    pd.testing.assert_frame_equal(got, want)
