@@ -159,6 +159,38 @@ def test_targets_outside_the_region_are_ignored(rig: sr.Rig, rect: Rectifier) ->
     assert len(everywhere.targets) == 5
 
 
+
+def test_overlay_draws_the_fitted_circle_and_the_axes_where_they_are(rig: sr.Rig, rect: Rectifier) -> None:
+    """The overlay's cyan circle lies on the true needle circle and each axis arrow along its true axis."""
+    from surgcli.stereo import draw_overlay
+
+    needle = sr.needle_scenes()[0]
+    left, right = sr.render(rig, [needle], seed=0)
+    pose = needle_pose(left, right, rect, *PRESETS["green-needle"])
+    img = draw_overlay(left, pose, rect)
+    assert img.shape == left.shape
+
+    def drawn(bgr: tuple[int, int, int]) -> np.ndarray:
+        m = np.all(img == bgr, axis=2) & ~np.all(left == bgr, axis=2)
+        ys, xs = np.nonzero(m)
+        return np.column_stack([xs, ys]).astype(float)
+
+    truth = needle.truth()
+    c, r = truth["center"], truth["radius"]
+    e1, e2 = sr.frame_from_normal(truth["normal"])
+    t = np.linspace(0, 2 * np.pi, 2000)
+    ring = rect.project_left(c + r * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2))
+    cyan = drawn((255, 255, 0))
+    assert len(cyan) > 50
+    dist = np.min(np.linalg.norm(cyan[:, None, :] - ring[None, :, :], axis=2), axis=1)
+    assert np.percentile(dist, 90) < 3.0
+    z = truth["normal"] * np.sign(truth["normal"] @ pose.normal)
+    for bgr, axis in (((0, 0, 255), truth["x"]), ((0, 255, 0), truth["y"]), ((255, 0, 0), z)):
+        px = drawn(bgr)
+        assert len(px) > 30, bgr
+        a, b = rect.project_left(np.stack([c, c + axis * r]))
+        assert np.linalg.norm(px.mean(axis=0) - (a + b) / 2) < 8.0, bgr
+
 # --- errors ---------------------------------------------------------------------------------------
 
 def test_no_pixels_in_range(rig: sr.Rig, rect: Rectifier) -> None:
