@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -52,3 +53,13 @@ def runner():
 @pytest.fixture(scope="session")
 def sample_data() -> Path:
     return REPO / "sample_data"
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """Scheduler address of a two-worker local Dask cluster (one per test module)."""
+    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
+                                      "(optional extra surgcli[dask])")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
+        yield c.scheduler_address

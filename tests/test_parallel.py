@@ -148,15 +148,6 @@ def test_scheduler_without_dask_says_install_the_extra(monkeypatch):
         parallel.map_items(known, ITEMS, scheduler="tcp://127.0.0.1:8786")
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
-                                      "(optional extra surgcli[dask])")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
-        yield c.scheduler_address
-
-
 def test_local_dask_cluster_gives_the_same_results_as_local(cluster):
     local = parallel.map_items(functools.partial(digest, salt=2), ITEMS, jobs=1)
     remote = parallel.map_items(functools.partial(digest, salt=2), ITEMS, scheduler=cluster)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import logging
 import sys
 from pathlib import Path
 
@@ -136,15 +135,6 @@ def test_bad_jobs_and_missing_dask_are_usage_errors(runner, jigsaws_root, tmp_pa
     assert r.stderr.strip().splitlines() == [
         "surg: error: --scheduler tcp://127.0.0.1:8786: running on a Dask cluster needs dask.distributed; "
         "install surgcli[dask] (pip install 'surgcli[dask]')"]
-
-
-@pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
-                                      "(optional extra surgcli[dask])")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
-        yield c.scheduler_address
 
 
 def test_ingest_on_a_local_dask_cluster_equals_local(runner, jigsaws_root, jigsaws_jobs1, cluster, tmp_path,
