@@ -63,3 +63,22 @@ def cluster():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
         yield c.scheduler_address
+
+
+def readme_commands(heading: str) -> list[str]:
+    """The commands of the first ``sh`` block after ``heading`` in README.md.
+
+    Continuation lines are joined; blank lines and ``  # …`` comments are dropped.
+    """
+    text = (REPO / "README.md").read_text()
+    block = text[text.index(heading):].split("```sh\n", 1)[1].split("```", 1)[0]
+    cmds, cur = [], ""
+    for line in block.splitlines():
+        line = line.split("  #", 1)[0].rstrip()
+        if not line:
+            continue
+        cur += line.rstrip("\\").strip() + " "
+        if not line.endswith("\\"):
+            cmds.append(cur.strip())
+            cur = ""
+    return cmds

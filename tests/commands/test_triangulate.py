@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import shlex
 from pathlib import Path
 
@@ -15,8 +14,7 @@ from surgcli.calibration import write_opencv
 from surgcli.cli import app
 from surgcli.schema import read_table
 from tests import stereo_render as sr
-
-REPO = Path(__file__).resolve().parents[2]
+from tests.conftest import readme_commands
 
 
 @pytest.fixture(scope="module")
@@ -170,30 +168,13 @@ def test_many_frames_to_objects_table(runner, scene: dict, tmp_path: Path) -> No
     _one_line_error(r, 2, "--overlay draws one pair")
 
 
-def _readme_commands() -> list[str]:
-    text = (REPO / "README.md").read_text()
-    m = re.search(r"### Stereo.*?```sh\n(.*?)```", text, re.S)
-    if m is None:
-        pytest.skip("README has no stereo tour yet")
-    cmds, cur = [], ""
-    for line in m.group(1).splitlines():
-        line = line.split("  #")[0].rstrip()
-        if not line:
-            continue
-        cur += line.rstrip("\\").strip() + " "
-        if not line.endswith("\\"):
-            cmds.append(cur.strip())
-            cur = ""
-    return cmds
-
-
 def test_readme_stereo_tour_runs(runner, sample_data: Path, tmp_path: Path, monkeypatch) -> None:
     if not (sample_data / "stereo" / "calib.yaml").is_file():
         pytest.skip("sample_data/stereo is not generated")
     (tmp_path / "out").mkdir()
     monkeypatch.chdir(tmp_path)
     (tmp_path / "sample_data").symlink_to(sample_data)
-    cmds = _readme_commands()
+    cmds = readme_commands("### Stereo")
     assert cmds
     for cmd in cmds:
         args = shlex.split(cmd)

@@ -253,31 +253,13 @@ def test_sample_data_bag_and_mcap_match_ground_truth(sample_data):
     assert a.meta["arms"]["psm1"]["joint_names"] == truth["joint_names"]
 
 
-def _readme_commands(section: str) -> list[str]:
-    from tests.conftest import REPO
-
-    text = (REPO / "README.md").read_text()
-    start = text.index(section)
-    block = text[start:].split("```sh", 1)[1].split("```", 1)[0]
-    cmds, cur = [], ""
-    for line in block.splitlines():
-        line = line.split("  #", 1)[0].rstrip()
-        if not line.strip():
-            continue
-        cur += line.rstrip("\\").strip() + " "
-        if not line.endswith("\\"):
-            cmds.append(cur.strip())
-            cur = ""
-    return cmds
-
-
 def test_readme_tour_commands_run(runner, tmp_path, monkeypatch):
     import shlex
 
-    from tests.conftest import REPO
+    from tests.conftest import REPO, readme_commands
 
     monkeypatch.chdir(REPO)
-    cmds = _readme_commands("### ROS bags, ROS 2 MCAP and RLDS")
+    cmds = readme_commands("### ROS bags, ROS 2 MCAP and RLDS")
     assert len(cmds) >= 6
     for cmd in cmds:
         args = shlex.split(cmd.replace("out/", f"{tmp_path}/"))
