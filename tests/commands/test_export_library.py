@@ -8,19 +8,12 @@ import pytest
 
 from surgcli.cli import app
 from surgcli.library import read_library
-from tests.commands.dmp_cli_fixtures import write_synthetic_tables
+from tests.commands.dmp_cli_fixtures import learn_synthetic_library
 
 
 @pytest.fixture(scope="module")
 def lib_json(tmp_path_factory):
-    from typer.testing import CliRunner
-
-    tmp = tmp_path_factory.mktemp("exp")
-    demos, segments = write_synthetic_tables(tmp)
-    out = tmp / "lib.json"
-    r = CliRunner().invoke(app, ["learn-dmp", str(demos), str(segments), "-o", str(out)])
-    assert r.exit_code == 0, r.stderr
-    return out
+    return learn_synthetic_library(tmp_path_factory.mktemp("exp"))
 
 
 def test_json_to_parquet_to_json_identical(runner, lib_json, tmp_path):

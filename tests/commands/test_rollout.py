@@ -12,7 +12,7 @@ from surgcli import dmp
 from surgcli.cli import app
 from surgcli.library import read_library
 from surgcli.schema import read_table
-from tests.commands.dmp_cli_fixtures import write_synthetic_tables
+from tests.commands.dmp_cli_fixtures import learn_synthetic_library
 
 P = ["psmr_x", "psmr_y", "psmr_z"]
 Q = ["psmr_qx", "psmr_qy", "psmr_qz", "psmr_qw"]
@@ -20,14 +20,7 @@ Q = ["psmr_qx", "psmr_qy", "psmr_qz", "psmr_qw"]
 
 @pytest.fixture(scope="module")
 def lib_path(tmp_path_factory):
-    from typer.testing import CliRunner
-
-    tmp = tmp_path_factory.mktemp("roll")
-    demos, segments = write_synthetic_tables(tmp)
-    out = tmp / "lib.json"
-    r = CliRunner().invoke(app, ["learn-dmp", str(demos), str(segments), "-o", str(out)])
-    assert r.exit_code == 0, r.stderr
-    return out
+    return learn_synthetic_library(tmp_path_factory.mktemp("roll"))
 
 
 def test_rollout_default_reproduces_the_library_rollout(runner, lib_path, tmp_path):
