@@ -28,6 +28,23 @@ def _need(p: Path) -> Path:
     return p
 
 
+def _write_mcap(path: Path, msgs, **writer_options) -> Path:
+    """Write ``(topic, type, log_time, data)`` messages to an MCAP file with the mcap library."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f, **writer_options)
+        w.start(profile="ros2", library="test")
+        ids: dict[str, int] = {}
+        for topic, ty, log, data in msgs:
+            if topic not in ids:
+                sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
+                ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+            w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
+        w.finish()
+    return path
+
+
 def test_talker_read_correctly(shared_data):
     """rosbags yields no messages here; the mcap-based reader must see all 20, matching metadata.yaml."""
     folder = _need(shared_data / TALKER)
@@ -153,22 +170,10 @@ def test_synthetic_two_arms_rate_and_clock(tmp_path, runner):
 
 def test_unchunked_mcap_uses_library_path(tmp_path):
     """A file without chunk index is read with mcap's own iterator, to the same messages."""
-    from mcap.writer import Writer
-
     rec = psm_recording(n=12)
     folder = write_bag(tmp_path / "chunked", rec["topics"], ros1=False)
     fast = list(mcap_fmt.iter_raw(mcap_fmt.bag_files(folder), None))
-    plain = tmp_path / "plain.mcap"
-    with open(plain, "wb") as f:
-        w = Writer(f, use_chunking=False)
-        w.start(profile="ros2", library="test")
-        ids: dict[str, int] = {}
-        for topic, ty, log, data in fast:
-            if topic not in ids:
-                sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
-                ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
-            w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
-        w.finish()
+    plain = _write_mcap(tmp_path / "plain.mcap", fast, use_chunking=False)
     slow = list(mcap_fmt.iter_raw([plain], None))
     assert sorted((t, lg, bytes(d)) for t, _, lg, d in slow) == sorted((t, lg, bytes(d)) for t, _, lg, d in fast)
     d1 = ingest([folder]).df
@@ -178,8 +183,6 @@ def test_unchunked_mcap_uses_library_path(tmp_path):
 
 def test_split_crtk_bag_without_metadata_equals_the_whole_bag(tmp_path):
     """A CRTK recording split over two .mcap files, no metadata.yaml: one demo, the same table as one file."""
-    from mcap.writer import Writer
-
     rec = psm_recording(n=40)
     whole = write_bag(tmp_path / "whole", rec["topics"], ros1=False)
     msgs = sorted(mcap_fmt.iter_raw(mcap_fmt.bag_files(whole), None), key=lambda m: m[2])
@@ -187,16 +190,7 @@ def test_split_crtk_bag_without_metadata_equals_the_whole_bag(tmp_path):
     split.mkdir()
     half = len(msgs) // 2
     for k, part in enumerate((msgs[:half], msgs[half:])):
-        with open(split / f"split_{k}.mcap", "wb") as f:
-            w = Writer(f)
-            w.start(profile="ros2", library="test")
-            ids: dict[str, int] = {}
-            for topic, ty, log, data in part:
-                if topic not in ids:
-                    sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
-                    ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
-                w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
-            w.finish()
+        _write_mcap(split / f"split_{k}.mcap", part)
     assert not (split / "metadata.yaml").exists()
     items = McapFormat().plan([split], ReadOptions())
     assert len(items) == 1 and [p.name for p in items[0].paths] == ["split_0.mcap", "split_1.mcap"]
@@ -273,22 +267,13 @@ def test_readme_tour_commands_run(runner, tmp_path, monkeypatch):
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_compressed_chunks(tmp_path, compression):
     """Chunked files with zstd / lz4 / no compression, written by the mcap library, read the same."""
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType
 
     rec = psm_recording(n=25)
     folder = write_bag(tmp_path / "ref", rec["topics"], ros1=False)
     msgs = list(mcap_fmt.iter_raw(mcap_fmt.bag_files(folder), None))
-    out = tmp_path / f"{compression}.mcap"
-    with open(out, "wb") as f:
-        w = Writer(f, chunk_size=4096, compression=getattr(CompressionType, compression.upper()))
-        w.start(profile="ros2", library="test")
-        ids: dict[str, int] = {}
-        for topic, ty, log, data in msgs:
-            if topic not in ids:
-                sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
-                ids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
-            w.add_message(channel_id=ids[topic], log_time=log, data=bytes(data), publish_time=log)
-        w.finish()
+    out = _write_mcap(tmp_path / f"{compression}.mcap", msgs, chunk_size=4096,
+                      compression=getattr(CompressionType, compression.upper()))
     pd.testing.assert_frame_equal(ingest([folder]).df.drop(columns="demo"), ingest([out]).df.drop(columns="demo"))
     only_js = list(mcap_fmt.iter_raw([out], {"/PSM1/measured_js"}))
     assert len(only_js) == 25 and {m[0] for m in only_js} == {"/PSM1/measured_js"}
