@@ -228,6 +228,16 @@ def piece_from_polyline(points_m: NDArray[np.floating], source: object = "<polyl
     return poly
 
 
+def _piece_mask(mask: NDArray[np.bool_], source: object) -> NDArray[np.bool_]:
+    """``mask`` as a 2-D bool array with at least one piece pixel, else a DataError."""
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 2:
+        raise DataError(f"{source}: expected a 2-D mask, got shape {m.shape}")
+    if not m.any():
+        raise DataError(f"{source}: the mask has no white (piece) pixels")
+    return m
+
+
 def piece_from_mask(mask: NDArray[np.bool_], scale_m: float, source: object = "<mask>") -> BaseGeometry:
     """The exact union of the mask's pixel squares.
 
@@ -244,11 +254,7 @@ def piece_from_mask(mask: NDArray[np.bool_], scale_m: float, source: object = "<
     """
     import shapely
 
-    m = np.asarray(mask, dtype=bool)
-    if m.ndim != 2:
-        raise DataError(f"{source}: expected a 2-D mask, got shape {m.shape}")
-    if not m.any():
-        raise DataError(f"{source}: the mask has no white (piece) pixels")
+    m = _piece_mask(mask, source)
     s = scale_m * 1000.0
     padded = np.zeros((m.shape[0], m.shape[1] + 2), dtype=np.int8)
     padded[:, 1:-1] = m
@@ -341,11 +347,7 @@ def score_mask(mask: NDArray[np.bool_], scale_m: float, pattern: Pattern, source
     CutScore
         With ``mask`` set; :meth:`CutScore.shapes` builds the polygons when a picture needs them.
     """
-    m = np.asarray(mask, dtype=bool)
-    if m.ndim != 2:
-        raise DataError(f"{source}: expected a 2-D mask, got shape {m.shape}")
-    if not m.any():
-        raise DataError(f"{source}: the mask has no white (piece) pixels")
+    m = _piece_mask(mask, source)
     if method not in ("auto", "polygon", "raster"):
         raise ValueError(f"score_mask: method must be auto, polygon or raster, got {method!r}")
     if method == "auto":
