@@ -85,30 +85,44 @@ def assemble(demos: Iterable[Demo], fmt: Format, sources: Sequence[str | Path],
     import pandas as pd
 
     frames = []
-    demos_meta: dict[str, Any] = {}
-    arms_meta: dict[str, Any] = {}
-    rates = set()
+    seen = _Demos()
     for d in demos:
-        if d.name in demos_meta:
-            raise DataError(f"demo {d.name!r} appears twice in the sources")
-        for note in d.notes:
-            log.info(note)
+        seen.add(d)
         frames.append(demo_frame(d))
-        demos_meta[d.name] = d.info
-        for a, m in d.arms.items():
-            arms_meta.setdefault(a, m)
-        rates.add(d.rate_hz)
     if not frames:
         raise DataError("no demonstrations were read")
     df = pd.concat(frames, ignore_index=True, sort=False) if len(frames) > 1 else frames[0].reset_index(drop=True)
     meta = new_metadata(
         getattr(fmt, "kind", "demonstrations"),
         source=fmt.source_metadata([Path(s) for s in sources], options),
-        rate_hz=rates.pop() if len(rates) == 1 else None,
-        arms=arms_meta,
-        demos=demos_meta,
+        rate_hz=seen.rate_hz(),
+        arms=seen.arms,
+        demos=seen.demos,
     )
     return Table(df=df, meta=meta)
+
+
+class _Demos:
+    """The metadata of a table's demos, gathered one demo at a time (their notes logged on the way)."""
+
+    def __init__(self) -> None:
+        self.demos: dict[str, Any] = {}
+        self.arms: dict[str, Any] = {}
+        self.rates: set[float | None] = set()
+
+    def add(self, d: Demo | Part) -> None:
+        if d.name in self.demos:
+            raise DataError(f"demo {d.name!r} appears twice in the sources")
+        for note in d.notes:
+            log.info(note)
+        self.demos[d.name] = d.info
+        for a, m in d.arms.items():
+            self.arms.setdefault(a, m)
+        self.rates.add(d.rate_hz)
+
+    def rate_hz(self) -> float | None:
+        """The demos' common rate, or None if they differ."""
+        return next(iter(self.rates)) if len(self.rates) == 1 else None
 
 
 def ingest(sources: Sequence[str | Path], format: str | None = None,
@@ -245,30 +259,20 @@ def ingest_to(sources: Sequence[str | Path], output: str | Path, format: str | N
     fmt, items = plan(sources, format, opts)
     kind = getattr(fmt, "kind", "demonstrations")
     source = fmt.source_metadata([Path(s) for s in sources], opts)
-    demos_meta: dict[str, Any] = {}
-    arms_meta: dict[str, Any] = {}
-    rates: set[float | None] = set()
+    seen = _Demos()
     failures: list[Failure] = []
     fn = functools.partial(read_parts, fmt.name, options=opts, kind=kind)
     with TableWriter(output) as writer:
         for parts in imap_items(fn, items, jobs=jobs, scheduler=scheduler, keep_going=keep_going,
                                 describe=_item_name, on_progress=on_progress, failures=failures):
             for p in parts:
-                if p.name in demos_meta:
-                    raise DataError(f"demo {p.name!r} appears twice in the sources")
-                for note in p.notes:
-                    log.info(note)
-                demos_meta[p.name] = p.info
-                for a, m in p.arms.items():
-                    arms_meta.setdefault(a, m)
-                rates.add(p.rate_hz)
+                seen.add(p)
                 writer.write(p.table, new_metadata(kind, source=source, rate_hz=p.rate_hz, arms=p.arms,
                                                    demos={p.name: p.info}))
-        if not demos_meta:
+        if not seen.demos:
             check_failures(failures, len(items), "recordings", written=False)
             raise DataError("no demonstrations were read")
-        meta = new_metadata(kind, source=source, rate_hz=rates.pop() if len(rates) == 1 else None,
-                            arms=arms_meta, demos=demos_meta)
+        meta = new_metadata(kind, source=source, rate_hz=seen.rate_hz(), arms=seen.arms, demos=seen.demos)
         writer.close(meta)
     check_failures(failures, len(items), "recordings")
-    return IngestReport(items=len(items), demos=list(demos_meta), rows=writer.rows, failures=failures)
+    return IngestReport(items=len(items), demos=list(seen.demos), rows=writer.rows, failures=failures)
