@@ -119,27 +119,23 @@ def item_error(exc: BaseException, name: str) -> SurgError:
 
 # --- the worker side ----------------------------------------------------------
 
-_CONTROLLER: Any = None
-
-
 def one_blas_thread() -> Any:
     """A context in which BLAS (OpenBLAS, MKL …) uses one thread, if threadpoolctl is installed.
 
     Every item runs inside it, in this process or a worker: a BLAS product
     can round differently with another number of threads, so this keeps the
     numbers the same for any ``jobs`` or scheduler (and workers do not
-    oversubscribe the cores).
+    oversubscribe the cores). The loaded libraries are scanned anew each time
+    (about 0.6 ms), so a BLAS loaded after an earlier item (SciPy's own
+    OpenBLAS, say) is limited too.
     """
-    global _CONTROLLER
     try:
         from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         return contextlib.nullcontext()
-    if _CONTROLLER is None or not _CONTROLLER.select(user_api="blas").lib_controllers:
-        import numpy  # noqa: F401  (loads its BLAS, so that the controller finds it)
+    import numpy  # noqa: F401  (loads its BLAS, so that the controller finds it)
 
-        _CONTROLLER = ThreadpoolController()  # libraries loaded since are found again
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+    return ThreadpoolController().limit(limits=1, user_api="blas")
 
 
 class _Capture(logging.Handler):
