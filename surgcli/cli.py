@@ -86,7 +86,26 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
 def main() -> None:
     """Entry point of the ``surg`` console script."""
+    import os
     import signal
+    import sys
 
     signal.signal(signal.SIGTERM, _on_sigterm)
-    app()
+    code: int = 0
+    try:
+        app()
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        # Leave without the interpreter's teardown: native thread pools (pyarrow's among them) can abort
+        # the process while it runs ("terminate called without an active exception", exit 134), which
+        # would turn a clean exit 0/1/2 into a crash. Outputs are complete and renamed by now.
+        import logging
+
+        logging.shutdown()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (BrokenPipeError, ValueError, OSError):
+                pass
+    os._exit(code)

@@ -363,13 +363,13 @@ def read_library(path: str | os.PathLike[str]) -> Library:
     finally:
         fh.close()
     if data[:4] == b"PAR1":
-        import io
-
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         try:
-            table = pq.read_table(io.BytesIO(data))
+            # a native buffer, not a Python file object: pyarrow's reader threads calling back into
+            # Python can abort the interpreter at exit ("terminate called without an active exception")
+            table = pq.read_table(pa.BufferReader(data))
         except (pa.ArrowInvalid, OSError) as exc:
             raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
         return _from_arrow(table, src)

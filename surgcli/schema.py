@@ -430,13 +430,20 @@ def read_arrow(path: str | os.PathLike[str]) -> tuple[pa.Table, dict[str, Any]]:
         from surgcli import partitioned
 
         return partitioned.read_dataset(path)
-    fh = read_input_bytes(path)
+    # a path or a native buffer, never a Python file object: pyarrow's threads reading through a Python
+    # file can abort the interpreter at exit ("terminate called without an active exception")
+    if is_stdio(path):
+        fh = read_input_bytes(path)
+        source: Any = pa.BufferReader(fh.read())
+        fh.close()
+    else:
+        if not os.path.exists(path):
+            raise UsageError(f"{src}: no such file")
+        source = str(path)
     try:
-        table = pq.read_table(fh)
+        table = pq.read_table(source)
     except (pa.ArrowInvalid, OSError) as exc:
         raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
-    finally:
-        fh.close()
     raw = (table.schema.metadata or {}).get(META_KEY)
     if raw is None:
         meta: dict[str, Any] = {}

@@ -175,3 +175,19 @@ def test_export_of_a_demonstrations_table_without_format_says_what_to_do(runner,
     r = runner.invoke(app, ["export", str(demos), "-o", str(tmp_path / "x.json")])
     assert r.exit_code == 2 and "give --format lerobot-v2.1" in r.stderr
     assert not (tmp_path / "x.json").exists()
+
+
+def test_real_process_exits_cleanly_on_refused_parquet(tmp_path: Path):
+    """Exit 1 with one line, every time: pyarrow's threads must not abort the process at exit (exit 134)."""
+    import numpy as np
+    import pandas as pd
+
+    bad = tmp_path / "bad.parquet"
+    pd.DataFrame({"demo": ["a"] * 5, "frame": np.arange(5)}).to_parquet(bad)
+    for _ in range(8):
+        r = subprocess.run([sys.executable, "-m", "surgcli", "info", str(bad)], capture_output=True, text=True)
+        assert r.returncode == 1, (r.returncode, r.stderr)
+        assert r.stderr.count("\n") == 1 and r.stderr.startswith("surg: error:"), r.stderr
+        r = subprocess.run([sys.executable, "-m", "surgcli", "info", "-"], input=bad.read_bytes(),
+                           capture_output=True)
+        assert r.returncode == 1, (r.returncode, r.stderr)
