@@ -25,6 +25,18 @@ def _shared_data() -> Path:
 SHARED = _shared_data()
 
 
+def need_shared(path: Path) -> Path:
+    """``path`` under ../shared/data: skip with a reason where it is absent, fail in CI.
+
+    The one rule for every real-data file a test uses (CI sets SURG_REQUIRE_SHARED_DATA).
+    """
+    if not path.exists():
+        if os.environ.get("SURG_REQUIRE_SHARED_DATA"):
+            pytest.fail(f"{path} is absent, and SURG_REQUIRE_SHARED_DATA is set (CI)")
+        pytest.skip(f"{path} is absent (a fresh clone); CI provides it")
+    return path
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data`` (real recordings); tests using it skip where it is absent."""
@@ -37,10 +49,7 @@ def shared_data() -> Path:
 
 @pytest.fixture(scope="session")
 def jigsaws_root(shared_data: Path) -> Path:
-    p = shared_data / "jigsaws"
-    if not p.is_dir():
-        pytest.skip(f"{p} is absent")
-    return p
+    return need_shared(shared_data / "jigsaws")
 
 
 @pytest.fixture()

@@ -23,15 +23,13 @@ from surgcli.calibration import (
     write_ros,
 )
 from surgcli.errors import DataError, UsageError
+from tests.conftest import need_shared
 from tests.stereo_render import default_rig
 
 
 @pytest.fixture(scope="module")
 def opencv_samples(shared_data: Path) -> Path:
-    p = shared_data / "opencv-stereo" / "samples" / "data"
-    if not p.is_dir():
-        pytest.skip(f"{p} is absent")
-    return p
+    return need_shared(shared_data / "opencv-stereo" / "samples" / "data")
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ from surgcli import lerobot
 from surgcli.errors import DataError, UsageError
 from surgcli.lerobot import UNLABELLED, export_lerobot, read_lerobot
 from surgcli.schema import Table, new_metadata, write_table
+from tests.conftest import need_shared
 
 VERSIONS = ("2.1", "3.0")
 
@@ -592,8 +593,8 @@ def d005(shared_data: Path, tmp_path_factory) -> tuple[Table, Table, Path]:
     root = shared_data / "jigsaws" / "Suturing"
     kin = root / "kinematics" / "AllGestures" / "Suturing_D005.txt"
     vid = root / "video"
-    if not kin.is_file() or not (vid / "Suturing_D005_capture1.avi").is_file():
-        pytest.skip("Suturing_D005 or its video pair is absent")
+    need_shared(kin)
+    need_shared(vid / "Suturing_D005_capture1.avi")
     t = ingest([kin])
     t.df = t.df.iloc[:90].reset_index(drop=True)
     seg = Table(df=segment(t.df, "annotations"), meta=new_metadata("segments"))
@@ -650,9 +651,7 @@ def test_jigsaws_whole_trials_with_gestures(tmp_path: Path, shared_data: Path, v
     from surgcli.ingest import ingest
     from surgcli.segmentation import segment
 
-    root = shared_data / "jigsaws" / "Suturing"
-    if not root.is_dir():
-        pytest.skip(f"{root} is absent")
+    root = need_shared(shared_data / "jigsaws" / "Suturing")
     t = ingest([root])
     seg = Table(df=segment(t.df, "annotations"), meta=new_metadata("segments"))
     export_lerobot(t, tmp_path / "ds", version, segments=seg)
@@ -673,9 +672,7 @@ def test_jigsaws_whole_trials_with_gestures(tmp_path: Path, shared_data: Path, v
 def bag_table(shared_data: Path) -> Table:
     from surgcli.ingest import ingest
 
-    p = shared_data / "dvrk-kincalib/data/dvrk_recorded_motions/pitch_exp_traj_01_test_cropped.bag"
-    if not p.is_file():
-        pytest.skip(f"{p} is absent")
+    p = need_shared(shared_data / "dvrk-kincalib/data/dvrk_recorded_motions/pitch_exp_traj_01_test_cropped.bag")
     return ingest([p], format="dvrk-bag")
 
 
@@ -713,9 +710,7 @@ def test_dvrk_bag(tmp_path: Path, bag_table: Table, version: str):
 def rlds_table(shared_data: Path) -> Table:
     from surgcli.ingest import ingest
 
-    p = shared_data / "rlds-octo-debug/tests/debug_dataset/bridge_dataset/1.0.0"
-    if not p.is_dir():
-        pytest.skip(f"{p} is absent")
+    p = need_shared(shared_data / "rlds-octo-debug/tests/debug_dataset/bridge_dataset/1.0.0")
     return ingest([p], format="rlds")
 
 

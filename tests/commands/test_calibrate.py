@@ -10,6 +10,7 @@ import pytest
 
 from surgcli.calibration import read_calibration, write_opencv
 from surgcli.cli import app
+from tests.conftest import need_shared
 from tests.stereo_render import default_rig, rot
 
 
@@ -21,9 +22,7 @@ def _err_line(result) -> str:
 
 
 def test_calibrate_stereo_cli(runner, shared_data: Path, tmp_path: Path) -> None:
-    d = shared_data / "opencv-stereo" / "samples" / "data"
-    if not d.is_dir():
-        pytest.skip(f"{d} is absent")
+    d = need_shared(shared_data / "opencv-stereo" / "samples" / "data")
     out, rep = tmp_path / "stereo.yaml", tmp_path / "report.json"
     r = runner.invoke(app, ["calibrate-stereo", "--left", str(d / "left0*.jpg"), "--right", str(d / "right0*.jpg"),
                             "--board", "9x6", "--square", "0.025", "-o", str(out), "--report", str(rep)])

@@ -14,18 +14,13 @@ from surgcli.formats.base import ReadOptions
 from surgcli.formats.mcap import McapFormat
 from surgcli.ingest import ingest
 from surgcli.schema import read_table
+from tests.conftest import need_shared
 from tests.formats.rosgen import DVRK_BAG, psm_recording, write_bag
 
 SAMPLES = Path("rosbag2-mcap-samples")
 TALKER = SAMPLES / "rosbag2_py/test/resources/mcap/talker"
 CDR = SAMPLES / "rosbag2_tests/resources/mcap/cdr_test"
 SPLIT = SAMPLES / "rosbag2_py/test/resources/mcap/reindex_test_bags/multiple_files"
-
-
-def _need(p: Path) -> Path:
-    if not p.exists():
-        pytest.skip(f"{p} is absent")
-    return p
 
 
 def _write_mcap(path: Path, msgs, **writer_options) -> Path:
@@ -47,7 +42,7 @@ def _write_mcap(path: Path, msgs, **writer_options) -> Path:
 
 def test_talker_read_correctly(shared_data):
     """rosbags yields no messages here; the mcap-based reader must see all 20, matching metadata.yaml."""
-    folder = _need(shared_data / TALKER)
+    folder = need_shared(shared_data / TALKER)
     files = mcap_fmt.bag_files(folder)
     assert [p.name for p in files] == ["talker.mcap"]
     rows = list(mcap_fmt.iter_raw(files, None))
@@ -67,7 +62,7 @@ def test_talker_read_correctly(shared_data):
     (SPLIT, ["/chatter (std_msgs/String, 3177)"]),
 ])
 def test_no_arm_topics(shared_data, runner, tmp_path, rel, listed):
-    src = _need(shared_data / rel)
+    src = need_shared(shared_data / rel)
     assert McapFormat().detect(src)
     out = tmp_path / "o.parquet"
     res = runner.invoke(app, ["ingest", str(src), "-o", str(out)])
@@ -81,7 +76,7 @@ def test_no_arm_topics(shared_data, runner, tmp_path, rel, listed):
 
 
 def test_split_bag_without_metadata_is_one_item(shared_data):
-    folder = _need(shared_data / SPLIT)
+    folder = need_shared(shared_data / SPLIT)
     assert not (folder / "metadata.yaml").exists()
     items = McapFormat().plan([folder], ReadOptions())
     assert len(items) == 1
@@ -98,7 +93,7 @@ def converted(shared_data, tmp_path_factory):
     from rosbags.convert import convert
     from rosbags.typesys import Stores, get_typestore
 
-    src = _need(shared_data / DVRK_BAG)
+    src = need_shared(shared_data / DVRK_BAG)
     dst = tmp_path_factory.mktemp("conv") / "pitch_exp_traj_01_test_cropped"
     convert([src], dst, dst_storage="mcap", dst_version=8, compress=None, compress_mode="file",
             default_typestore=get_typestore(Stores.ROS1_NOETIC), typestore=get_typestore(Stores.ROS2_HUMBLE),

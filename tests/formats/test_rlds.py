@@ -13,6 +13,7 @@ from surgcli.formats import rlds
 from surgcli.formats.base import ReadOptions
 from surgcli.ingest import ingest
 from surgcli.schema import read_table
+from tests.conftest import need_shared
 
 OCTO = Path("rlds-octo-debug/tests/debug_dataset/bridge_dataset/1.0.0")
 LENGTHS = (1, 40, 57)
@@ -21,10 +22,7 @@ INSTR = ("pick up the needle", "hand over the needle", "pull the suture")
 
 @pytest.fixture(scope="module")
 def octo(shared_data: Path) -> Path:
-    p = shared_data / OCTO
-    if not p.is_dir():
-        pytest.skip(f"{p} is absent")
-    return p
+    return need_shared(shared_data / OCTO)
 
 
 @pytest.fixture(scope="module")

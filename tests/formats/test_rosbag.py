@@ -13,6 +13,7 @@ from surgcli.formats.base import ReadOptions
 from surgcli.formats.rosbag import RosbagFormat
 from surgcli.ingest import ingest
 from surgcli.schema import read_table
+from tests.conftest import need_shared
 from tests.formats.rosgen import DVRK_BAG, psm_recording, write_bag
 
 
@@ -30,10 +31,7 @@ def reference(bag: Path) -> dict[str, list[tuple[int, int, object]]]:
 
 @pytest.fixture(scope="module")
 def dvrk_bag(shared_data: Path) -> Path:
-    p = shared_data / DVRK_BAG
-    if not p.is_file():
-        pytest.skip(f"{p} is absent")
-    return p
+    return need_shared(shared_data / DVRK_BAG)
 
 
 @pytest.fixture(scope="module")

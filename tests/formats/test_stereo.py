@@ -13,13 +13,13 @@ from surgcli.formats import detect
 from surgcli.formats.base import ReadOptions
 from surgcli.ingest import ingest
 from surgcli.schema import read_table, write_table
+from tests.conftest import need_shared
 
 
 @pytest.fixture(scope="module")
 def jigsaws_video(jigsaws_root: Path) -> Path:
     p = jigsaws_root / "Suturing" / "video"
-    if not (p / "Suturing_D005_capture1.avi").is_file():
-        pytest.skip(f"{p} has no video pair")
+    need_shared(p / "Suturing_D005_capture1.avi")
     return p
 
 
@@ -141,9 +141,7 @@ def test_plain_folders_need_two(tmp_path: Path) -> None:
 def test_rlds_image_streams_as_stereo_frames(shared_data: Path, tmp_path: Path) -> None:
     """Two image streams of a real RLDS episode (written by the RLDS reader) as a frames table,
     checked against the episode's rows."""
-    root = shared_data / "rlds-octo-debug" / "tests" / "debug_dataset" / "bridge_dataset" / "1.0.0"
-    if not root.is_dir():
-        pytest.skip(f"{root} is absent")
+    root = need_shared(shared_data / "rlds-octo-debug" / "tests" / "debug_dataset" / "bridge_dataset" / "1.0.0")
     demos = ingest([root], format="rlds", options=ReadOptions(extra={"images": tmp_path / "img", "rate": 5.0}))
     dp = tmp_path / "demos.parquet"
     write_table(demos.df, demos.meta, dp)

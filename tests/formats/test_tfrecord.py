@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from surgcli.errors import DataError
 from surgcli.formats import tfrecord
+from tests.conftest import need_shared
 
 OCTO = Path("rlds-octo-debug/tests/debug_dataset/bridge_dataset/1.0.0")
 
@@ -145,9 +146,7 @@ def test_not_an_example():
 
 
 def test_octo_shard(shared_data):
-    p = shared_data / OCTO / "bridge_dataset-train.tfrecord-00000-of-00001"
-    if not p.is_file():
-        pytest.skip(f"{p} is absent")
+    p = need_shared(shared_data / OCTO / "bridge_dataset-train.tfrecord-00000-of-00001")
     n = 0
     for _i, _off, data in tfrecord.iter_records(p):
         fm = tfrecord.parse_example(data)
