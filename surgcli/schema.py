@@ -271,8 +271,7 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
     if len(df) == 0:
         return
     demo = df["demo"].to_numpy()
-    if any(v is None or (isinstance(v, float) and v != v) for v in demo[:: max(1, len(demo) // 1000)]) \
-            or df["demo"].isna().any():
+    if df["demo"].isna().any():
         raise DataError(f"{source}: column 'demo' has null values")
     change = np.flatnonzero(demo[1:] != demo[:-1]) + 1
     starts = np.concatenate([[0], change])
