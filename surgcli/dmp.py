@@ -412,7 +412,9 @@ def fit_batch(positions: FloatArray, quats: FloatArray, grippers: FloatArray | N
     r_rot = phi[None, :, None] * e[:, :1, :] - e - resp.reshape(n, s_count, 3).transpose(1, 0, 2)
 
     def solve(r: FloatArray, f: FloatArray) -> FloatArray:  # (S, N, D) -> (S, n_basis, D)
-        return (np.tensordot(r, p_rep, axes=([1], [1])) + np.tensordot(f, p_frc, axes=([1], [1]))).transpose(0, 2, 1)
+        # one product per segment (stacked matmul), not one over the batch: a segment's weights are
+        # then the same bits whatever else is in its batch (chunking, --jobs, Dask)
+        return np.matmul(p_rep, np.ascontiguousarray(r)) + np.matmul(p_frc, np.ascontiguousarray(f))
 
     w = np.concatenate([solve(r_lin, f_lin), solve(r_rot, f_rot)], axis=-1)
     return BatchFit(w_lin=np.ascontiguousarray(w[..., :4]), w_rot=np.ascontiguousarray(w[..., 4:]),
@@ -492,7 +494,7 @@ class BatchRollout:
 
 def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, goal_lin: FloatArray,
                   start_q: FloatArray, goal_q: FloatArray, steps: int,
-                  gains: Gains | None = None) -> BatchRollout:
+                  gains: Gains | None = None, scalar_single: bool = True) -> BatchRollout:
     """Integrate ``S`` DMPs (same number of basis functions) over ``steps`` equal steps of phase time.
 
     Parameters
@@ -505,6 +507,12 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     steps : int
         ``K``; the output has ``K + 1`` samples at ``s = 0, 1/K, …, 1``. Every
         DMP starts at rest.
+    gains : Gains, optional
+    scalar_single : bool
+        Integrate a batch of one on Python floats (several times faster than
+        numpy on one action). Its orientation can differ from the batched path
+        in the last bits (libm against numpy's sin/cos), so callers that need a
+        result independent of the batch size pass False.
 
     Returns
     -------
@@ -536,7 +544,7 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     vs = np.empty((k_steps + 1, s_count, d))
     zs[0], vs[0] = z, v
     du = np.diff(f_lin, axis=0) / h
-    if s_count == 1:  # one action: the same recursion on Python floats
+    if s_count == 1 and scalar_single:  # one action: the same recursion on Python floats
         zl, vl = z[0].tolist(), v[0].tolist()
         ul, dul = f_lin[:, 0].tolist(), du[:, 0].tolist()
         zo, vo = [zl], [vl]
@@ -567,7 +575,7 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     hh, h6 = 0.5 * hr, hr / 6.0
     d1, d2, d3, d4 = (np.empty((6, s_count)) for _ in range(4))
     pi2 = math.pi ** 2
-    if s_count == 1:  # one action: the same scheme on Python floats (numpy call overhead dominates)
+    if s_count == 1 and scalar_single:  # one action: the same scheme on Python floats (numpy overhead dominates)
         ys[:, :, 0] = _rot_rk4_one(y[:, 0].tolist(), f_rot[:, :, 0].tolist(), hr, sub, k_steps, al, ab)
         m_rot = 0
     for k in range(m_rot):
@@ -586,7 +594,7 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
             ys[(k + 1) // sub] = y
     es = ys[:, :3]
     etas = ys[:, 3:]
-    e_all = es.transpose(2, 0, 1)  # (S, K+1, 3)
+    e_all = np.ascontiguousarray(es.transpose(2, 0, 1))  # (S, K+1, 3); contiguous whatever S (same numpy loops)
     quat = quat_mul(quat_from_rotvec(-e_all), goal_q[:, None, :])
     return BatchRollout(lin=(zs + goal_lin[None]).transpose(1, 0, 2), dlin=vs.transpose(1, 0, 2),
                         quat=quat, eta=etas.transpose(2, 0, 1))
@@ -855,7 +863,9 @@ def _fit_group(group: tuple[FloatArray, FloatArray, FloatArray], n_basis: int
     pos, quat, jaw = group
     n = pos.shape[1]
     fit = fit_batch(pos, quat, jaw, n_basis)
-    rep = rollout_batch(fit.w_lin, fit.w_rot, fit.start_lin, fit.goal_lin, fit.start_q, fit.goal_q, n - 1)
+    # the batched path even for one segment: errors then do not depend on what shares the batch
+    rep = rollout_batch(fit.w_lin, fit.w_rot, fit.start_lin, fit.goal_lin, fit.start_q, fit.goal_q, n - 1,
+                        scalar_single=False)
     qc = continuous_quats(quat / np.linalg.norm(quat, axis=-1, keepdims=True))
     perr = np.linalg.norm(rep.lin[..., :3] - pos, axis=-1)
     oerr = np.linalg.norm(rotvec_from_quat(quat_mul(rep.quat, quat_conj(qc))), axis=-1)

@@ -407,6 +407,27 @@ def test_property_rollout_batch_is_per_action(n_basis, steps):
     assert np.allclose(np.linalg.norm(r.quat, axis=-1), 1.0, atol=1e-12)
 
 
+@settings(max_examples=12, deadline=None)
+@given(n=st.integers(12, 180), size=st.integers(2, 40), seed=st.integers(0, 2**16))
+def test_property_a_segments_fit_does_not_depend_on_its_batch(n, size, seed):
+    # the same bits whatever shares the batch: chunked, parallel and Dask runs of learn-dmp
+    # batch segments differently, and their libraries must still be identical
+    rng = np.random.default_rng(seed)
+    pos = np.cumsum(rng.normal(size=(size, n, 3)) * 1e-3, axis=1)
+    q = rng.normal(size=(size, 1, 4)) + np.cumsum(rng.normal(size=(size, n, 4)) * 0.02, axis=1)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    jaw = np.cumsum(rng.normal(size=(size, n)) * 0.01, axis=1)
+    whole = dmp._fit_group((pos, q, jaw), 30)
+    cut = int(rng.integers(1, size))
+    for part, sl in ((dmp._fit_group((pos[:cut], q[:cut], jaw[:cut]), 30), slice(0, cut)),
+                     (dmp._fit_group((pos[cut:cut + 1], q[cut:cut + 1], jaw[cut:cut + 1]), 30),
+                      slice(cut, cut + 1))):
+        for field in ("w_lin", "w_rot", "start_lin", "goal_lin", "start_q", "goal_q"):
+            np.testing.assert_array_equal(getattr(whole[0], field)[sl], getattr(part[0], field))
+        for a, b in zip(whole[1:], part[1:], strict=True):  # reproduction errors
+            np.testing.assert_array_equal(a[sl], b)
+
+
 def test_segment_at_rest_stays_at_rest():
     # no motion at all: zero start->goal distance, zero rotation; nothing may become NaN
     n = 60
