@@ -39,10 +39,11 @@ rollout
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -50,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from surgcli.errors import DataError, UsageError
+from surgcli.schema import DEMOS_PER_CHUNK
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -726,100 +728,138 @@ def _parse_targets(targets: Mapping[str, str] | Sequence[str] | None) -> dict[st
     return out
 
 
-def _segments_of(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None,
-                 labels: Sequence[str] | None, objects: pd.DataFrame | None,
-                 targets: dict[str, str], source: str) -> list[_Seg]:
-    from surgcli.schema import arms as arms_of
+class _Extractor:
+    """Cut a segments table's segments out of demonstrations, a chunk of whole demos at a time.
 
-    demo_arms = arms_of(demos.columns)
-    full = [a for a in demo_arms if all(f"{a}_{f}" in demos.columns for f in ("x", "y", "z", "qx", "qy", "qz", "qw"))]
-    if not full:
-        raise DataError(f"{source}: demonstrations have no arm with position and quaternion columns "
-                        f"({{arm}}_x … {{arm}}_qw)")
-    if arm is not None and arm not in full:
-        raise UsageError(f"--arm: expected one of {', '.join(full)}, got {arm!r}")
-    segs = segments
-    if labels:
-        want = [str(x) for x in labels]
-        segs = segs[segs["label"].astype(str).isin(want)]
-        if len(segs) == 0:
-            found = sorted(map(str, segments["label"].unique()))
-            raise DataError(f"segments: no segment has label {', '.join(want)}; found {', '.join(found)}")
-    has_arm_col = "arm" in segs.columns
-    if has_arm_col and arm is not None:
-        segs = segs[segs["arm"].isna() | (segs["arm"].astype(str) == arm)]
-    # which arms each row uses
-    rows: list[tuple[Any, str]] = []
-    for r in segs.itertuples(index=False):
-        row_arm = getattr(r, "arm", None) if has_arm_col else None
-        if row_arm is not None and row_arm == row_arm:  # not NaN
-            if str(row_arm) not in full:
-                raise DataError(f"segments: segment {r.demo}/{r.index} names arm {row_arm!r}; the "
-                                f"demonstrations have {', '.join(full)}")
-            rows.append((r, str(row_arm)))
-        else:
-            for a in ([arm] if arm is not None else full):
-                rows.append((r, a))
-    if not rows:
-        raise DataError("segments: no segment to learn from (after --arm and --labels)")
-    several = len({a for _, a in rows}) > 1
-    demo_col = demos["demo"].to_numpy()
-    change = np.flatnonzero(demo_col[1:] != demo_col[:-1]) + 1
-    bounds = np.concatenate([[0], change, [len(demo_col)]])
-    spans = {str(demo_col[b0]): (int(b0), int(b1)) for b0, b1 in zip(bounds[:-1], bounds[1:], strict=True)} \
-        if len(demo_col) else {}
-    frames_all = demos["frame"].to_numpy()
-    t_all = demos["t"].to_numpy(dtype=float)
-    cache: dict[str, FloatArray] = {}
+    The selection (labels, arms) is made once, against the first chunk's
+    columns. Names, skipped segments and the demos seen are kept across chunks,
+    so a stream of chunks is checked as one table would be (:meth:`finish`).
+    """
 
-    def col(name: str) -> FloatArray:
-        if name not in cache:
-            cache[name] = demos[name].to_numpy(dtype=float)
-        return cache[name]
+    def __init__(self, segments: pd.DataFrame, arm: str | None, labels: Sequence[str] | None,
+                 objects: pd.DataFrame | None, targets: dict[str, str], source: str) -> None:
+        segs = segments
+        if labels:
+            want = [str(x) for x in labels]
+            segs = segs[segs["label"].astype(str).isin(want)]
+            if len(segs) == 0:
+                found = sorted(map(str, segments["label"].unique()))
+                raise DataError(f"segments: no segment has label {', '.join(want)}; found {', '.join(found)}")
+        self.segments, self.arm, self.objects, self.targets, self.source = segs, arm, objects, targets, source
+        self.by_demo: dict[str, list[tuple[int, Any, str]]] | None = None
+        self.several = False
+        self.names: set[str] = set()
+        self.seen: set[str] = set()
+        self.skipped = 0
+        self.count = 0
 
-    out: list[_Seg] = []
-    names: set[str] = set()
-    skipped = 0
-    for r, a in rows:
-        demo = str(r.demo)
-        where = f"segment {demo}/{r.index} ({r.label})"
-        if demo not in spans:
-            raise DataError(f"{where}: demo {demo!r} is not in the demonstrations table")
-        b0, b1 = spans[demo]
-        fr = frames_all[b0:b1]
-        i0 = b0 + int(np.searchsorted(fr, int(r.start)))
-        i1 = b0 + int(np.searchsorted(fr, int(r.stop)))
-        if int(r.stop) > int(fr[-1]) + 1:
-            raise DataError(f"{where}: stop frame {r.stop} is past the demo's last frame {fr[-1]}")
-        if i1 - i0 < MIN_SAMPLES:
-            skipped += 1
-            continue
-        pos = np.stack([col(f"{a}_{f}")[i0:i1] for f in ("x", "y", "z")], axis=1)
-        quat = np.stack([col(f"{a}_{f}")[i0:i1] for f in ("qx", "qy", "qz", "qw")], axis=1)
-        jaw = col(f"{a}_jaw")[i0:i1] if f"{a}_jaw" in demos.columns else None
-        bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(quat).all(axis=1))
-        if jaw is not None:
-            bad |= ~np.isfinite(jaw)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            raise DataError(f"{where}: arm {a} has a missing (NaN) pose or jaw at frame {fr[i0 - b0 + k]}")
-        name = f"{demo}/{r.index}" + (f"/{a}" if several else "")
-        if name in names:
-            raise DataError(f"{where}: action name {name!r} is not unique (repeated segment index?)")
-        names.add(name)
-        label = str(r.label)
-        target = targets.get(label, targets.get("*"))
-        t = t_all[i0:i1] - t_all[i0]
-        if target is not None and objects is not None:
-            fp = _frame_pose_at(objects, demo, target, float(t_all[i0]), where)
-        else:
-            fp = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
-        out.append(_Seg(name, label, a, demo, int(r.start), int(r.stop), t, pos, quat, jaw, target, fp))
-    if skipped:
-        log.warning(f"skipped {skipped} segment(s) shorter than {MIN_SAMPLES} samples")
-    if not out:
-        raise DataError(f"segments: every segment is shorter than {MIN_SAMPLES} samples")
-    return out
+    def _select(self, columns: Sequence[str]) -> dict[str, list[tuple[int, Any, str]]]:
+        """The (order key, segment row, arm) to learn, by demo."""
+        from surgcli.schema import arms as arms_of
+
+        cols = set(columns)
+        full = [a for a in arms_of(columns) if all(f"{a}_{f}" in cols for f in ("x", "y", "z", "qx", "qy", "qz", "qw"))]
+        if not full:
+            raise DataError(f"{self.source}: demonstrations have no arm with position and quaternion columns "
+                            f"({{arm}}_x … {{arm}}_qw)")
+        arm = self.arm
+        if arm is not None and arm not in full:
+            raise UsageError(f"--arm: expected one of {', '.join(full)}, got {arm!r}")
+        segs = self.segments
+        has_arm_col = "arm" in segs.columns
+        by_demo: dict[str, list[tuple[int, Any, str]]] = {}
+        key = 0
+        arms_used: set[str] = set()
+        for r in segs.itertuples(index=False):
+            row_arm = getattr(r, "arm", None) if has_arm_col else None
+            if row_arm is not None and row_arm == row_arm:  # not NaN
+                # one arm, or several joined by '+' (motion cues of arms combined): each of them
+                named = str(row_arm).split("+")
+                for a in named:
+                    if a not in full:
+                        raise DataError(f"segments: segment {r.demo}/{r.index} names arm {row_arm!r}; the "
+                                        f"demonstrations have {', '.join(full)}")
+                use = [a for a in full if a in named and (arm is None or a == arm)]  # table order
+            else:
+                use = [arm] if arm is not None else full
+            for a in use:
+                by_demo.setdefault(str(r.demo), []).append((key, r, a))
+                arms_used.add(a)
+                key += 1
+        if not by_demo:
+            raise DataError("segments: no segment to learn from (after --arm and --labels)")
+        self.several = len(arms_used) > 1
+        return by_demo
+
+    def cut(self, demos: pd.DataFrame) -> list[tuple[int, _Seg]]:
+        """The segments of the demos in ``demos`` (whole demos, rows contiguous), with their order keys."""
+        if self.by_demo is None:
+            self.by_demo = self._select(list(demos.columns))
+        demo_col = demos["demo"].to_numpy()
+        if not len(demo_col):
+            return []
+        change = np.flatnonzero(demo_col[1:] != demo_col[:-1]) + 1
+        bounds = np.concatenate([[0], change, [len(demo_col)]])
+        frames_all = demos["frame"].to_numpy()
+        t_all = demos["t"].to_numpy(dtype=float)
+        cache: dict[str, FloatArray] = {}
+
+        def col(name: str) -> FloatArray:
+            if name not in cache:
+                cache[name] = demos[name].to_numpy(dtype=float)
+            return cache[name]
+
+        out: list[tuple[int, _Seg]] = []
+        for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+            demo = str(demo_col[b0])
+            self.seen.add(demo)
+            fr = frames_all[b0:b1]
+            for key, r, a in self.by_demo.get(demo, ()):
+                where = f"segment {demo}/{r.index} ({r.label})"
+                i0 = b0 + int(np.searchsorted(fr, int(r.start)))
+                i1 = b0 + int(np.searchsorted(fr, int(r.stop)))
+                if int(r.stop) > int(fr[-1]) + 1:
+                    raise DataError(f"{where}: stop frame {r.stop} is past the demo's last frame {fr[-1]}")
+                if i1 - i0 < MIN_SAMPLES:
+                    self.skipped += 1
+                    continue
+                pos = np.stack([col(f"{a}_{f}")[i0:i1] for f in ("x", "y", "z")], axis=1)
+                quat = np.stack([col(f"{a}_{f}")[i0:i1] for f in ("qx", "qy", "qz", "qw")], axis=1)
+                jaw = col(f"{a}_jaw")[i0:i1].copy() if f"{a}_jaw" in demos.columns else None
+                bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(quat).all(axis=1))
+                if jaw is not None:
+                    bad |= ~np.isfinite(jaw)
+                if bad.any():
+                    k = int(np.flatnonzero(bad)[0])
+                    raise DataError(f"{where}: arm {a} has a missing (NaN) pose or jaw at frame {fr[i0 - b0 + k]}")
+                name = f"{demo}/{r.index}" + (f"/{a}" if self.several else "")
+                if name in self.names:
+                    raise DataError(f"{where}: action name {name!r} is not unique (repeated segment index?)")
+                self.names.add(name)
+                label = str(r.label)
+                target = self.targets.get(label, self.targets.get("*"))
+                t = t_all[i0:i1] - t_all[i0]
+                if target is not None and self.objects is not None:
+                    fp = _frame_pose_at(self.objects, demo, target, float(t_all[i0]), where)
+                else:
+                    fp = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+                out.append((key, _Seg(name, label, a, demo, int(r.start), int(r.stop), t, pos, quat, jaw,
+                                      target, fp)))
+                self.count += 1
+        return out
+
+    def finish(self) -> None:
+        """Checks over the whole stream: every segment's demo was seen, something was learned."""
+        by_demo = self.by_demo or {}
+        for demo, rows in by_demo.items():
+            if demo not in self.seen:
+                r = rows[0][1]
+                raise DataError(f"segment {demo}/{r.index} ({r.label}): demo {demo!r} is not in the "
+                                "demonstrations table")
+        if self.skipped:
+            log.warning(f"skipped {self.skipped} segment(s) shorter than {MIN_SAMPLES} samples")
+        if not self.count:
+            raise DataError(f"segments: every segment is shorter than {MIN_SAMPLES} samples")
 
 
 def _to_local(frame_pose: FloatArray, pos: FloatArray, quat: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -873,11 +913,76 @@ def _fit_group(group: tuple[FloatArray, FloatArray, FloatArray], n_basis: int
     return fit, perr, oerr, gerr
 
 
+@dataclass
+class _Batch:
+    """Equal-length segments of one chunk of demos, ready to fit (a work item; picklable)."""
+
+    keys: list[int]
+    segs: list[_Seg]  # with pos, quat, jaw as fitted: uniform, in the target frame
+    n_basis: int
+
+    def describe(self) -> str:
+        return f"segments of {len(self.segs[0].t)} samples ({self.segs[0].name} …)"
+
+
+def _prepare(found: list[tuple[int, _Seg]], n_basis: int) -> tuple[list[_Batch], int]:
+    """Resample, move into target frames and batch by length; returns the batches and how many were resampled."""
+    from dataclasses import replace
+
+    resampled = 0
+    by_len: dict[int, _Batch] = {}
+    for key, sg in found:
+        pos, quat, jaw, changed = _uniform(sg.t, sg.pos, sg.quat, sg.jaw)
+        resampled += changed
+        if sg.target is not None:
+            pos, quat = _to_local(sg.frame_pose, pos, quat)
+        b = by_len.setdefault(len(pos), _Batch([], [], n_basis))
+        b.keys.append(key)
+        b.segs.append(replace(sg, pos=pos, quat=quat, jaw=jaw))
+    return list(by_len.values()), resampled
+
+
+def _fit_batch(batch: _Batch) -> list[tuple[int, ActionDescriptor]]:
+    """Fit one batch and describe its actions (a plain function for workers), with their order keys."""
+    from surgcli.library import ActionDescriptor
+
+    segs = batch.segs
+    n = len(segs[0].t)
+    pos = np.stack([sg.pos for sg in segs])
+    jaw = np.stack([_or_zeros(sg.jaw, n) for sg in segs])
+    fit, perr, oerr, gerr = _fit_group((pos, np.stack([sg.quat for sg in segs]), jaw), batch.n_basis)
+    out = []
+    for j, (key, sg) in enumerate(zip(batch.keys, segs, strict=True)):
+        has_jaw = sg.jaw is not None
+        out.append((key, ActionDescriptor(
+            name=sg.name, label=sg.label, arm=sg.arm, tau=float(sg.t[-1] - sg.t[0]), n_basis=batch.n_basis,
+            start_position=fit.start_lin[j, :3].copy(), start_orientation=fit.start_q[j].copy(),
+            start_gripper=float(fit.start_lin[j, 3]) if has_jaw else None,
+            goal_position=fit.goal_lin[j, :3].copy(), goal_orientation=fit.goal_q[j].copy(),
+            goal_gripper=float(fit.goal_lin[j, 3]) if has_jaw else None,
+            weights_position=fit.w_lin[j, :, :3].copy(), weights_orientation=fit.w_rot[j].copy(),
+            weights_gripper=fit.w_lin[j, :, 3:4].copy() if has_jaw else None,
+            target_object=sg.target,
+            frame_name=sg.target if sg.target is not None else "world",
+            frame_pose=sg.frame_pose.copy(),
+            source={"demo": sg.demo, "start": sg.start, "stop": sg.stop, "samples": int(n)},
+            fit={"position_rmse_m": float(np.sqrt(np.mean(perr[j] ** 2))),
+                 "position_p95_m": float(np.percentile(perr[j], 95)),
+                 "position_max_m": float(perr[j].max()),
+                 "orientation_rmse_rad": float(np.sqrt(np.mean(oerr[j] ** 2))),
+                 "orientation_max_rad": float(oerr[j].max()),
+                 "gripper_max_rad": float(gerr[j].max()) if has_jaw else None,
+                 "goal_position_error_m": float(perr[j, -1]),
+                 "extent_m": float(np.linalg.norm(pos[j] - pos[j, 0], axis=-1).max())},
+        )))
+    return out
+
+
 def _or_zeros(a: FloatArray | None, n: int) -> FloatArray:
     return np.zeros(n) if a is None else a
 
 
-def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = None,
+def fit_actions(demos: pd.DataFrame | Iterable[pd.DataFrame], segments: pd.DataFrame, arm: str | None = None,
                 labels: Sequence[str] | None = None, n_basis: int = N_BASIS,
                 objects: pd.DataFrame | None = None,
                 targets: Mapping[str, str] | Sequence[str] | None = None,
@@ -888,11 +993,15 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
 
     Parameters
     ----------
-    demos : DataFrame
-        A demonstrations table (``demo, frame, t, {arm}_x … {arm}_qw[, {arm}_jaw]``).
+    demos : DataFrame, or iterable of DataFrame
+        A demonstrations table (``demo, frame, t, {arm}_x … {arm}_qw[, {arm}_jaw]``),
+        or its chunks of whole demos (:func:`surgcli.schema.iter_chunks`): memory
+        then holds one chunk and the actions, not the table.
     segments : DataFrame
         A segments table (``demo, index, label, start, stop[, arm]``; frames,
-        stop exclusive). A row with an ``arm`` uses only that arm.
+        stop exclusive). A row with an ``arm`` uses only that arm, or those
+        arms when it names several joined by ``+`` (``surg segment --method
+        motion`` combining the cues of two arms).
     arm : str, optional
         Learn only this arm; default every arm with pose columns.
     labels : sequence of str, optional
@@ -905,10 +1014,12 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
         Segments with LABEL (``*`` = any) are expressed in the frame of OBJECT,
         posed at the segment's first sample.
     jobs, scheduler, keep_going, on_progress, failures : optional
-        Fit the batches of equal-length segments in ``jobs`` processes or on a
-        Dask scheduler (:func:`surgcli.parallel.map_items`); the library is the
-        same as with ``jobs=1`` (each batch is fitted whole, wherever it runs).
-        With ``keep_going`` a failed batch is skipped and appended to ``failures``.
+        Fit the batches of equal-length segments (of each chunk) in ``jobs``
+        processes or on a Dask scheduler (:func:`surgcli.parallel.imap_items`).
+        A segment's action does not depend on what shares its batch, so the
+        library is the same, bit for bit, with any ``jobs``, scheduler or
+        chunking. With ``keep_going`` a failed batch is skipped and appended to
+        ``failures``.
 
     Returns
     -------
@@ -917,7 +1028,10 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
         arms are learned), in segment order; each with its reproduction error
         under ``fit``.
     """
-    from surgcli.library import ActionDescriptor, Library
+    import pandas as pd
+
+    from surgcli.library import Library
+    from surgcli.parallel import imap_items
 
     if n_basis < 1:
         raise UsageError(f"--n-basis: expected a positive integer, got {n_basis}")
@@ -937,92 +1051,60 @@ def fit_actions(demos: pd.DataFrame, segments: pd.DataFrame, arm: str | None = N
         from surgcli.schema import complete_segments
 
         segments = complete_segments(segments)
-    segs = _segments_of(demos, segments, arm, labels, objects, tg, source)
+    extractor = _Extractor(segments, arm, labels, objects, tg, source)
+    chunks: Iterable[pd.DataFrame] = [demos] if isinstance(demos, pd.DataFrame) else demos
     resampled = 0
-    prepared = []
-    for sg in segs:
-        pos, quat, jaw, changed = _uniform(sg.t, sg.pos, sg.quat, sg.jaw)
-        resampled += changed
-        if sg.target is not None:
-            pos, quat = _to_local(sg.frame_pose, pos, quat)
-        prepared.append((pos, quat, jaw))
+
+    def batches() -> Iterator[_Batch]:
+        nonlocal resampled
+        for chunk in chunks:
+            found, k = _prepare(extractor.cut(chunk), n_basis)
+            resampled += k
+            yield from found
+
+    got: list[tuple[int, ActionDescriptor]] = []
+    fails: list[Any] = failures if failures is not None else []
+    for part in imap_items(_fit_batch, batches(), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                           describe=_Batch.describe, on_progress=on_progress, failures=fails):
+        got.extend(part)
+    extractor.finish()
     if resampled:
         log.info(f"resampled {resampled} segment(s) with irregular time stamps onto a uniform grid")
-    by_len: dict[int, list[int]] = {}
-    for i, (pos, _, _) in enumerate(prepared):
-        by_len.setdefault(len(pos), []).append(i)
-    actions: list[ActionDescriptor | None] = [None] * len(segs)
-    import functools
-
-    from surgcli.parallel import map_items
-
-    groups = list(by_len.items())
-    inputs = [(np.stack([prepared[i][0] for i in idx]), np.stack([prepared[i][1] for i in idx]),
-               np.stack([_or_zeros(prepared[i][2], n) for i in idx]))
-              for n, idx in groups]
-    names = {id(x): f"segments of {n} samples ({segs[idx[0]].name} …)"
-             for (n, idx), x in zip(groups, inputs, strict=True)}
-    results = map_items(functools.partial(_fit_group, n_basis=n_basis), inputs, jobs=jobs, scheduler=scheduler,
-                        keep_going=keep_going, describe=lambda x: names[id(x)], on_progress=on_progress)
-    if failures is not None:
-        failures.extend(results.failures)
-    bad = {f.index for f in results.failures}
-    fitted = iter(results)
-    for k, (n, idx) in enumerate(groups):
-        if k in bad:
-            continue
-        fit, perr, oerr, gerr = next(fitted)
-        pos, jaw = inputs[k][0], inputs[k][2]
-        for j, i in enumerate(idx):
-            sg = segs[i]
-            has_jaw = prepared[i][2] is not None
-            actions[i] = ActionDescriptor(
-                name=sg.name, label=sg.label, arm=sg.arm, tau=float(sg.t[-1] - sg.t[0]), n_basis=n_basis,
-                start_position=fit.start_lin[j, :3].copy(), start_orientation=fit.start_q[j].copy(),
-                start_gripper=float(fit.start_lin[j, 3]) if has_jaw else None,
-                goal_position=fit.goal_lin[j, :3].copy(), goal_orientation=fit.goal_q[j].copy(),
-                goal_gripper=float(fit.goal_lin[j, 3]) if has_jaw else None,
-                weights_position=fit.w_lin[j, :, :3].copy(), weights_orientation=fit.w_rot[j].copy(),
-                weights_gripper=fit.w_lin[j, :, 3:4].copy() if has_jaw else None,
-                target_object=sg.target,
-                frame_name=sg.target if sg.target is not None else "world",
-                frame_pose=sg.frame_pose.copy(),
-                source={"demo": sg.demo, "start": sg.start, "stop": sg.stop, "samples": int(n)},
-                fit={"position_rmse_m": float(np.sqrt(np.mean(perr[j] ** 2))),
-                     "position_p95_m": float(np.percentile(perr[j], 95)),
-                     "position_max_m": float(perr[j].max()),
-                     "orientation_rmse_rad": float(np.sqrt(np.mean(oerr[j] ** 2))),
-                     "orientation_max_rad": float(oerr[j].max()),
-                     "gripper_max_rad": float(gerr[j].max()) if has_jaw else None,
-                     "goal_position_error_m": float(perr[j, -1]),
-                     "extent_m": float(np.linalg.norm(pos[j] - pos[j, 0], axis=-1).max())},
-            )
-    return Library(actions=[a for a in actions if a is not None], dmp=constants())
+    got.sort(key=lambda ka: ka[0])
+    return Library(actions=[a for _, a in got], dmp=constants())
 
 
 def learn_dmp(demos: str | os.PathLike[str], segments: str | os.PathLike[str],
               output: str | os.PathLike[str], arm: str | None = None, labels: Sequence[str] | None = None,
               n_basis: int = N_BASIS, objects: str | os.PathLike[str] | None = None,
               targets: Sequence[str] | None = None, jobs: int = 1, scheduler: str | None = None,
-              keep_going: bool = False, on_progress: Any = None) -> Library:
-    """``surg learn-dmp``: read tables, :func:`fit_actions`, write the library (JSON or Parquet by suffix).
+              keep_going: bool = False, on_progress: Any = None,
+              demos_per_chunk: int = DEMOS_PER_CHUNK) -> Library:
+    """``surg learn-dmp``: stream the demonstrations, :func:`fit_actions`, write the library.
 
-    ``jobs``/``scheduler``/``keep_going`` as for :func:`fit_actions`; with
-    ``keep_going`` the library of what succeeded is written, then a
-    :class:`DataError` names the batches that failed.
+    The demonstrations are read ``demos_per_chunk`` whole demos at a time, only
+    the columns the fit uses (:func:`surgcli.schema.iter_chunks`); the segments
+    and objects tables are read whole. The library is written as JSON or
+    Parquet by the output's suffix. ``jobs``/``scheduler``/``keep_going`` as for
+    :func:`fit_actions`; with ``keep_going`` the library of what succeeded is
+    written, then a :class:`DataError` names the batches that failed.
     """
     from surgcli.library import check_library_path, write_library
     from surgcli.parallel import Failure, check_failures
-    from surgcli.schema import read_table
+    from surgcli.schema import SETPOINT_FIELDS, iter_chunks, read_table
 
     check_library_path(output)
     if targets and objects is None:
         raise UsageError("--target needs --objects OBJECTS.parquet (the tracked object poses)")
-    d = read_table(demos, kind="demonstrations")
+    # only what the fit uses: {arm}_x … {arm}_qw and {arm}_jaw; the first chunk is read (and
+    # checked) before the other tables, so that a wrong demonstrations table is named first
+    stream = iter_chunks(demos, kind="demonstrations", demos_per_chunk=demos_per_chunk,
+                         select=lambda c: c.rpartition("_")[2] in SETPOINT_FIELDS)
+    chunks = itertools.chain([next(stream)], stream)
     s = read_table(segments, kind="segments")
     o = read_table(objects, kind="objects").df if objects is not None else None
     failures: list[Failure] = []
-    lib = fit_actions(d.df, s.df, arm=arm, labels=labels, n_basis=n_basis, objects=o, targets=targets,
+    lib = fit_actions((c.df for c in chunks), s.df, arm=arm, labels=labels, n_basis=n_basis, objects=o, targets=targets,
                       source=str(demos), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
                       on_progress=on_progress, failures=failures)
     if not lib.actions:

@@ -231,7 +231,7 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
                keep_going: bool = False, describe: Callable[[T], str] = str,
                on_progress: Callable[[int, int | None], None] | None = None,
                failures: list[Failure] | None = None, window: int | None = None,
-               chunk: int | None = None) -> Iterator[R]:
+               chunk: int | None = None, total: int | None = None) -> Iterator[R]:
     """Apply ``fn`` to each item and yield the results in input order, lazily.
 
     Items go to workers in tasks of ``chunk`` items (default
@@ -261,6 +261,11 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
         ``on_progress(done, total)`` after items complete (in this process).
     failures : list, optional
         Receives a :class:`Failure` per skipped item.
+    window, chunk : int, optional
+        Items in flight, and items per task (see above).
+    total : int, optional
+        How many items an iterator will give (for progress); default
+        ``len(items)`` when it has one.
 
     Raises
     ------
@@ -271,7 +276,8 @@ def imap_items(fn: Callable[[T], R], items: Iterable[T], jobs: int | None = 1, s
         Bad ``jobs``; a scheduler without Dask installed ("install
         surgcli[dask]"), or one that cannot be reached.
     """
-    total = len(items) if hasattr(items, "__len__") else None  # type: ignore[arg-type]
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
     n = resolve_jobs(jobs)
     address = resolve_scheduler(scheduler)
     driver = _Driver(total, keep_going, describe, on_progress, failures if failures is not None else [])

@@ -470,6 +470,24 @@ def read_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
+def column_names(path: str | os.PathLike[str]) -> list[str]:
+    """The column names of a Parquet file or dataset (with ``demo``), without reading its rows."""
+    import pyarrow.parquet as pq
+
+    p = Path(path)
+    if not p.is_dir():
+        return list(pq.read_schema(p).names)
+    index = _index(p)
+    if index is not None and "schema" in index:
+        return list(_schema_from_b64(index["schema"]).names)
+    names: list[str] = []
+    for f, keys in _foreign_parts(p):
+        for n in [*keys, *pq.read_schema(f).names]:
+            if n not in names:
+                names.append(n)
+    return names
+
+
 def _merge_meta(metas: list[dict[bytes, bytes] | None]) -> dict[str, Any]:
     from surgcli.schema import META_KEY
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -46,6 +46,8 @@ SCHEMA_VERSION = "1.0"
 
 META_KEY = b"surgcli"
 KINDS = ("demonstrations", "segments", "objects", "frames")
+DEMOS_PER_CHUNK = 64
+"""Whole demos per chunk that streaming commands hold in memory (:func:`iter_chunks`)."""
 
 #: Per-arm fields, in output order, with their units.
 ARM_FIELDS: dict[str, str] = {
@@ -501,7 +503,8 @@ def read_table(path: str | os.PathLike[str], kind: str | Iterable[str] | None = 
 
 
 def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
-                demos_per_chunk: int = 64) -> Iterator[Table]:
+                demos_per_chunk: int = DEMOS_PER_CHUNK,
+                select: Callable[[str], bool] | None = None) -> Iterator[Table]:
     """Read a table a chunk of whole demos at a time, validated as :func:`read_table` does.
 
     Memory holds one chunk (and one Parquet row group or dataset partition), not
@@ -516,6 +519,9 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
         The kind the caller accepts.
     demos_per_chunk : int
         Whole demos per chunk.
+    select : callable, optional
+        Read only the columns whose name it accepts (``demo``, ``frame`` and
+        ``t`` always); default every column.
 
     Yields
     ------
@@ -529,8 +535,14 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     from surgcli import partitioned
     from surgcli.io import is_stdio
 
+    def keep(names: Iterable[str]) -> list[str]:
+        return [c for c in names if c in ("demo", "frame", "t") or select is None or select(c)]
+
     if is_stdio(path) or kind == "segments":
-        yield read_table(path, kind=kind)
+        whole = read_table(path, kind=kind)
+        if select is not None:
+            whole = Table(df=whole.df[keep(whole.df.columns)], meta=whole.meta)
+        yield whole
         return
     src = str(path)
     if not os.path.exists(path):
@@ -538,6 +550,7 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     try:
         meta = partitioned.read_meta(path)
         names = pq.read_schema(path).names if not os.path.isdir(path) else None
+        columns = keep(partitioned.column_names(path)) if select is not None else None
     except (pa.ArrowInvalid, OSError) as exc:
         raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
     if not meta:
@@ -556,7 +569,7 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
         validate_frame(out, kind, src)
         return Table(df=out, meta=meta)
 
-    for demo, rows in partitioned.iter_demos(path):
+    for demo, rows in partitioned.iter_demos(path, columns=columns):
         if demo in seen:
             raise DataError(f"{src}: rows of a demo must be contiguous; demo {demo!r} appears in several runs")
         seen.add(demo)
@@ -567,7 +580,8 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     if buf:
         yield flush()
     elif not seen:
-        yield read_table(path, kind=kind)  # an empty table: validated whole (it is small)
+        empty = read_table(path, kind=kind)  # an empty table: validated whole (it is small)
+        yield Table(df=empty.df[keep(empty.df.columns)], meta=empty.meta) if select is not None else empty
 
 
 def to_arrow(df: pd.DataFrame, meta: dict[str, Any], source: object = "<output>") -> pa.Table:

@@ -33,7 +33,9 @@ inclusive, ``stop`` exclusive.
 from __future__ import annotations
 
 import bisect
-from collections.abc import Iterable, Sequence
+import itertools
+import os
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -666,16 +668,18 @@ def segment_demo(df_demo: pd.DataFrame, method: str, arms: Sequence[str] | None 
     raise UsageError(f"--method: expected one of {', '.join(METHODS)}, got {method!r}")
 
 
-def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = None, per_arm: bool = False,
-            gripper: str | None = None, on_demo: Any = None, jobs: int = 1, scheduler: str | None = None,
+def segment(demos_df: pd.DataFrame | Iterable[pd.DataFrame], method: str, arms: Sequence[str] | None = None,
+            per_arm: bool = False, gripper: str | None = None, jobs: int = 1, scheduler: str | None = None,
             keep_going: bool = False, on_progress: Any = None, failures: list[Any] | None = None,
-            **params: Any) -> pd.DataFrame:
+            total: int | None = None, **params: Any) -> pd.DataFrame:
     """Segment every demo of a demonstrations table.
 
     Parameters
     ----------
-    demos_df : DataFrame
-        Demonstrations table (rows of each demo contiguous).
+    demos_df : DataFrame, or iterable of DataFrame
+        Demonstrations table (rows of each demo contiguous), or its chunks of
+        whole demos (:func:`surgcli.schema.iter_chunks`): memory then holds one
+        chunk and the demos in flight, not the table.
     method : {"annotations", "motion", "phases"}
     arms : sequence of str, optional
         Motion: the arms whose cues are combined (default: the PSMs, else
@@ -686,12 +690,12 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
         combined segmentation.
     gripper : str, optional
         Phases: the gripper column (``state_3``, ``psm1_jaw`` …).
-    on_demo : callable, optional
-        Wraps the iterator over ``(demo, start, stop)`` (progress bars).
     jobs, scheduler, keep_going, on_progress, failures : optional
         Segment the demos in ``jobs`` processes or on a Dask scheduler
-        (:func:`surgcli.parallel.map_items`); the table is the same. With
+        (:func:`surgcli.parallel.imap_items`); the table is the same. With
         ``keep_going`` a demo that fails is skipped and appended to ``failures``.
+    total : int, optional
+        The number of demos, for progress when ``demos_df`` is a stream.
     **params
         :class:`MotionParams` or :class:`PhaseParams` fields.
 
@@ -706,10 +710,13 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
     UsageError
         Unknown method or parameter, or a missing column or arm.
     DataError
-        A demo whose data cannot be segmented.
+        A demo whose data cannot be segmented, named.
     """
+    import functools
+
     import pandas as pd
 
+    from surgcli.parallel import imap_items
     from surgcli.schema import complete_segments
 
     if method not in METHODS:
@@ -721,35 +728,35 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
         p = _params(MotionParams, params)
     elif method == "phases":
         p = _params(PhaseParams, params)
-    if arms:
-        from surgcli.schema import arms as arms_of
+    chunks: Iterable[pd.DataFrame] = [demos_df] if isinstance(demos_df, pd.DataFrame) else demos_df
+    if isinstance(demos_df, pd.DataFrame) and total is None:
+        total = len(demo_slices(demos_df))
 
-        present = arms_of(demos_df.columns)
-        for a in arms:
-            if a not in present:
-                raise UsageError(f"--arm {a}: no such arm; the table has {', '.join(present) or 'no arms'}")
-    if gripper is not None and gripper not in demos_df.columns:
-        raise UsageError(f"--gripper {gripper}: no such column; found "
-                         f"{', '.join(c for c in demos_df.columns if c.startswith('state_') or c.endswith('_jaw'))}")
-    slices = demo_slices(demos_df)
-    from surgcli.parallel import resolve_jobs, resolve_scheduler
+    def check(columns: Sequence[str]) -> None:
+        if arms:
+            from surgcli.schema import arms as arms_of
 
-    if resolve_jobs(jobs) == 1 and resolve_scheduler(scheduler) is None and not keep_going and failures is None:
-        it = on_demo(slices) if on_demo else slices
-        parts = [segment_demo(demos_df.iloc[a:b], method, arms, per_arm, gripper, p) for _, a, b in it]
-    else:
-        import functools
+            present = arms_of(columns)
+            for a in arms:
+                if a not in present:
+                    raise UsageError(f"--arm {a}: no such arm; the table has {', '.join(present) or 'no arms'}")
+        if gripper is not None and gripper not in columns:
+            raise UsageError(f"--gripper {gripper}: no such column; found "
+                             f"{', '.join(c for c in columns if c.startswith('state_') or c.endswith('_jaw'))}")
 
-        from surgcli.parallel import map_items
+    def demos() -> Iterable[pd.DataFrame]:
+        for k, chunk in enumerate(chunks):
+            if k == 0:
+                check(list(chunk.columns))
+            for _, a, b in demo_slices(chunk):
+                yield chunk.iloc[a:b]
 
-        res = map_items(functools.partial(segment_demo, method=method, arms=arms, per_arm=per_arm,
-                                          gripper=gripper, params=p),
-                        [demos_df.iloc[a:b] for _, a, b in slices], jobs=jobs, scheduler=scheduler,
-                        keep_going=keep_going, describe=_demo_of, on_progress=on_progress)
-        if failures is not None:
-            failures.extend(res.failures)
-        parts = list(res)
-    parts = [x for x in parts if len(x)]
+    fails: list[Any] = failures if failures is not None else []
+    parts = [x for x in imap_items(functools.partial(segment_demo, method=method, arms=arms, per_arm=per_arm,
+                                                     gripper=gripper, params=p),
+                                   demos(), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                                   describe=_demo_of, on_progress=on_progress, failures=fails, total=total)
+             if len(x)]
     if not parts:
         cols = ["demo", "index", "label", "start", "stop", "t_start", "t_stop", "method"]
         empty = pd.DataFrame({c: pd.Series([], dtype=object if c in ("demo", "label", "method")
@@ -757,6 +764,55 @@ def segment(demos_df: pd.DataFrame, method: str, arms: Sequence[str] | None = No
                               for c in cols})
         return empty
     return complete_segments(pd.concat(parts, ignore_index=True))
+
+
+def segment_file(demos: str | os.PathLike[str], output: str | os.PathLike[str], method: str,
+                 arms: Sequence[str] | None = None, per_arm: bool = False, gripper: str | None = None,
+                 jobs: int = 1, scheduler: str | None = None, keep_going: bool = False,
+                 on_progress: Any = None, demos_per_chunk: int | None = None, **params: Any) -> pd.DataFrame:
+    """``surg segment``: stream a demonstrations table, :func:`segment` it, write the segments table.
+
+    The demonstrations are read a chunk of whole demos at a time
+    (:func:`surgcli.schema.iter_chunks`), so memory holds a chunk and the
+    segments, not the table. With ``keep_going`` the segments of the demos that
+    succeeded are written, then a :class:`DataError` names those that failed.
+    Other parameters as for :func:`segment`.
+
+    Returns
+    -------
+    DataFrame
+        The segments table that was written.
+    """
+    from surgcli.parallel import Failure, check_failures
+    from surgcli.schema import DEMOS_PER_CHUNK, iter_chunks, write_table
+
+    stream = iter_chunks(demos, kind="demonstrations", demos_per_chunk=demos_per_chunk or DEMOS_PER_CHUNK)
+    first = next(stream)  # checked before any work; its metadata names the demos
+    table_meta = first.meta
+    n_demos = len(table_meta.get("demos") or {}) or None
+    failures: list[Failure] = []
+    seen = 0
+
+    def frames() -> Iterator[pd.DataFrame]:
+        nonlocal seen
+        for c in itertools.chain([first], stream):
+            seen += int(c.df["demo"].nunique())
+            yield c.df
+
+    segs = segment(frames(), method, arms=arms, per_arm=per_arm,
+                   gripper=gripper, jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                   on_progress=on_progress, failures=failures, total=n_demos, **params)
+    meta = {
+        "kind": "segments",
+        "source": {"demonstrations": str(demos), "method": method, "arms": list(arms) if arms else None,
+                   "gripper": gripper, "params": params_metadata(method, **params)},
+        "rate_hz": table_meta.get("rate_hz"),
+        "demos": {d: (table_meta.get("demos") or {}).get(d, {}) for d in segs["demo"].unique()},
+    }
+    write_table(segs, meta, output)
+    if failures:
+        check_failures(failures, seen, "demos")
+    return segs
 
 
 def params_metadata(method: str, **params: Any) -> dict[str, Any]:

@@ -270,6 +270,12 @@ def test_fit_actions_names_arms_and_objects():
     assert lib1.actions[0].source == {"demo": "demo0", "start": 300, "stop": 500, "samples": 200}
     segs_arm = segs.assign(arm=["psml", "psmr"])
     assert dmp.fit_actions(demos, segs_arm).names() == ["demo0/0/psml", "demo0/1/psmr"]
+    # motion segments of combined arms ('psml+psmr') are learned for each of them, or the --arm one
+    both = segs.assign(arm="psml+psmr")
+    assert dmp.fit_actions(demos, both).names() == lib.names()
+    assert dmp.fit_actions(demos, both, arm="psml").names() == ["demo0/0", "demo0/1"]
+    with pytest.raises(DataError, match="names arm 'psml\\+psm9'"):
+        dmp.fit_actions(demos, segs.assign(arm="psml+psm9"))
     # an object frame: the action is stored in the object's frame and reproduces the world demo
     import pandas as pd
 

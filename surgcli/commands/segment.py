@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from surgcli.commands._common import check_binary_stdout, fail, handle_errors, track
+from surgcli.commands._common import check_binary_stdout, fail, handle_errors
 from surgcli.commands._scale import jobs_option, keep_going_option, progress, scheduler_option
 
 #: Option name → (parameter, method it belongs to).
@@ -43,8 +43,7 @@ def segment_cli(
     scheduler: str | None = scheduler_option(),
 ) -> None:
     """Split demonstrations into segments: annotated gestures, motion sequences or skill phases."""
-    from surgcli.schema import iter_chunks, write_table
-    from surgcli.segmentation import METHODS, params_metadata, segment
+    from surgcli.segmentation import METHODS, segment_file
 
     if method not in METHODS:
         raise fail(f"--method: expected one of {', '.join(METHODS)}, got {method!r}", 2)
@@ -60,31 +59,6 @@ def segment_cli(
     if gripper is not None and method != "phases":
         raise fail(f"--gripper applies to --method phases, not --method {method}", 2)
     check_binary_stdout(output)
-    failures: list = []
-    parts = []
-    n_demos = 0
-    table_meta: dict = {}
-    # chunks of whole demos: memory holds one chunk, not the table (the segments are small)
-    for chunk in iter_chunks(demos, kind="demonstrations"):
-        table_meta = chunk.meta
-        n_demos += int(chunk.df["demo"].nunique())
-        with progress("segment") as on_progress:
-            parts.append(segment(chunk.df, method, arms=arm or None, per_arm=per_arm, gripper=gripper,
-                                 on_demo=lambda items: track(items, total=len(items), description="segment"),
-                                 jobs=jobs, scheduler=scheduler, keep_going=keep_going, on_progress=on_progress,
-                                 failures=failures if keep_going else None, **given))
-    import pandas as pd
-
-    segs = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
-    meta = {
-        "kind": "segments",
-        "source": {"demonstrations": demos, "method": method, "arms": arm or None, "gripper": gripper,
-                   "params": params_metadata(method, **given)},
-        "rate_hz": table_meta.get("rate_hz"),
-        "demos": {d: table_meta.get("demos", {}).get(d, {}) for d in segs["demo"].unique()},
-    }
-    write_table(segs, meta, output)
-    if failures:
-        from surgcli.parallel import check_failures
-
-        check_failures(failures, n_demos, "demos")
+    with progress("segment") as on_progress:
+        segment_file(demos, output, method, arms=arm or None, per_arm=per_arm, gripper=gripper, jobs=jobs,
+                     scheduler=scheduler, keep_going=keep_going, on_progress=on_progress, **given)

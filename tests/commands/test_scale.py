@@ -205,6 +205,35 @@ def test_learn_dmp_jobs_2_equals_jobs_1_byte_for_byte(runner, jigsaws_jobs1, jig
     assert len(lib.actions) == len(schema.read_table(jigsaws_segments).df)  # one action per segment
 
 
+def test_learn_dmp_streams_demo_chunks_and_the_library_does_not_depend_on_them(jigsaws_jobs1, jigsaws_segments,
+                                                                                tmp_path, monkeypatch):
+    # bounded memory: learn-dmp reads the demonstrations a chunk of demos at a time (only the
+    # pose and jaw columns), and the library is the same bits as the whole table fitted at once
+    from surgcli import dmp
+    from surgcli.library import write_library
+
+    seen = []
+    real = schema.iter_chunks
+
+    def spy(*args, **kwargs):
+        for chunk in real(*args, **kwargs):
+            seen.append((chunk.df["demo"].nunique(), list(chunk.df.columns)))
+            yield chunk
+
+    monkeypatch.setattr(schema, "iter_chunks", spy)
+    dmp.learn_dmp(jigsaws_jobs1, jigsaws_segments, tmp_path / "c1.json", demos_per_chunk=1)
+    assert [n for n, _ in seen] == [1] * len(JIGSAWS_DEMOS)
+    assert all(c in ("demo", "frame", "t") or c.rpartition("_")[2] in schema.SETPOINT_FIELDS
+               for c in seen[0][1])
+    assert "psmr_vx" not in seen[0][1] and "gesture" not in seen[0][1]
+    dmp.learn_dmp(jigsaws_jobs1, jigsaws_segments, tmp_path / "c4.json", demos_per_chunk=4, jobs=2)
+    whole = dmp.fit_actions(schema.read_table(jigsaws_jobs1).df, schema.read_table(jigsaws_segments).df)
+    whole.meta = {"demonstrations": str(jigsaws_jobs1), "segments": str(jigsaws_segments)}
+    write_library(whole, tmp_path / "whole.json")
+    a = (tmp_path / "c1.json").read_bytes()
+    assert a == (tmp_path / "c4.json").read_bytes() == (tmp_path / "whole.json").read_bytes()
+
+
 def test_learn_dmp_reads_a_partitioned_dataset(runner, jigsaws_jobs1, jigsaws_segments, tmp_path):
     t = schema.read_table(jigsaws_jobs1)
     schema.write_table(t.df, t.meta, f"{tmp_path}/demos/")
@@ -237,6 +266,33 @@ def test_segment_jobs_2_equals_jobs_1(runner, jigsaws_jobs1, tmp_path, method):
     # annotations: the two trials without a transcription have no segments
     assert got == (set(JIGSAWS_DEMOS) if "motion" in method else set(JIGSAWS_DEMOS) - {"Knot_Tying_I004",
                                                                                          "Suturing_H002"})
+
+
+def test_segment_streams_demo_chunks_with_one_pool(jigsaws_jobs1, tmp_path, monkeypatch):
+    # bounded memory: the demonstrations are read a chunk at a time and all chunks feed one
+    # stream of per-demo tasks; the table does not depend on the chunking or on --jobs
+    from surgcli import parallel
+    from surgcli.segmentation import segment_file
+
+    seen, pools = [], []
+    real_chunks, real_pool = schema.iter_chunks, parallel._PoolSubmitter
+
+    def spy(*args, **kwargs):
+        for chunk in real_chunks(*args, **kwargs):
+            seen.append(chunk.df["demo"].nunique())
+            yield chunk
+
+    class CountedPool(real_pool):
+        def __init__(self, workers):
+            pools.append(workers)
+            super().__init__(workers)
+
+    monkeypatch.setattr(schema, "iter_chunks", spy)
+    monkeypatch.setattr(parallel, "_PoolSubmitter", CountedPool)
+    segment_file(jigsaws_jobs1, tmp_path / "c1.parquet", "motion", demos_per_chunk=1, jobs=2)
+    assert seen == [1] * len(JIGSAWS_DEMOS) and pools == [2]
+    segment_file(jigsaws_jobs1, tmp_path / "whole.parquet", "motion")
+    same_table(tmp_path / "c1.parquet", tmp_path / "whole.parquet")
 
 
 def test_segment_keep_going_skips_a_demo_without_gripper_values(runner, jigsaws_jobs1, tmp_path):
