@@ -1,6 +1,7 @@
 """Scale: ingest and learn-dmp at 1 and 2 jobs and on a 2-worker Dask cluster; peak memory of ingest.
 
-Run: ``python benchmarks/scale.py [--demos 2000] [--rlds-gb 2.0] [--no-dask] [--no-baseline] [--keep DIR]``.
+Run: ``python benchmarks/scale.py [--demos 2000] [--rlds-gb 2.0] [--memory-copies 4] [--no-dask]
+[--no-baseline] [--keep DIR]``.
 
 1. Makes a synthetic JIGSAWS-layout dataset of ``--demos`` trials (kinematics
    with smooth tool-tip motion and rotations, transcriptions), then times
@@ -14,6 +15,12 @@ Run: ``python benchmarks/scale.py [--demos 2000] [--rlds-gb 2.0] [--no-dask] [--
    in a child process, with the frames skipped and with them embedded in the
    table (``--images embed``: the output is as large as the input), next to
    the in-memory path (``ingest()`` then ``write_table``) for the embedded case.
+
+3. Peak RSS of ``segment`` (motion cues) and ``learn-dmp`` in a child process,
+   streamed (what the commands do: a chunk of demos at a time) and with the
+   whole table read first, over the ingested table and over one
+   ``--memory-copies`` times longer (the same demos under new ids): streamed
+   memory stays flat as the table grows; whole-table memory grows with it.
 
 Prints wall times, speed-ups and peak RSS; asserts nothing but the equalities.
 The machine has 2 cores: 2 jobs can at best halve the time.
@@ -211,10 +218,80 @@ def same_parquet(a: Path, b: Path) -> bool:
     return True
 
 
+def copies(src: Path, dest: Path, k: int) -> int:
+    """Write ``src`` (a demonstrations table) ``k`` times over into ``dest``, demo ids suffixed; returns rows."""
+    from surgcli import partitioned, schema
+
+    meta = partitioned.read_meta(src)
+    demos_meta = meta.get("demos") or {}
+    out_meta = {**meta, "demos": {f"{d}_c{c}": v for c in range(k) for d, v in demos_meta.items()}}
+    with partitioned.TableWriter(dest) as w:
+        for c in range(k):
+            for demo, rows in partitioned.iter_demos(src):
+                rows = rows.assign(demo=f"{demo}_c{c}")
+                w.write(schema.to_arrow(rows, {**meta, "demos": {}}, dest))
+        w.close(out_meta)
+        n = w.rows
+    return n
+
+
+def memory_section(work: Path, base: Path, k: int) -> None:
+    """Peak RSS of segment and learn-dmp, streamed and whole-table, on ``base`` and on ``k`` copies of it."""
+    import pyarrow.parquet as pq
+
+    big = work / f"demos-x{k}.parquet"
+    copies(base, big, k)
+    head = ("import logging; logging.getLogger('surgcli').setLevel(logging.WARNING)\n"
+            "from surgcli import schema\nfrom surgcli.dmp import fit_actions, learn_dmp\n"
+            "from surgcli.segmentation import segment, segment_file\nif __name__ == '__main__':\n    ")
+    print(f"\n{'peak RSS, MB':<34} {'demos':>6} {'rows':>8} {'table MB':>9} {'streamed':>9} {'whole':>7}"
+          f"  same output")
+    for table in (base, big):
+        rows = pq.ParquetFile(table).metadata.num_rows
+        ncol = len(pq.read_schema(table).names)
+        mb = rows * ncol * 8 / 1e6  # float64 columns in memory, roughly
+        n_demos = len(schema_demos(table))
+        segs = work / f"segs-{table.stem}.parquet"
+        whole_segs = work / f"segs-whole-{table.stem}.parquet"
+        stream_code = f"segment_file({str(table)!r}, {str(segs)!r}, 'motion')"
+        whole_code = (f"t = schema.read_table({str(table)!r}); s = segment(t.df, 'motion'); "
+                      f"schema.write_table(s, {{'kind': 'segments', 'source': {{'demonstrations': {str(table)!r}, "
+                      f"'method': 'motion'}}}}, {str(whole_segs)!r})")
+        rs, _ = peak_rss_mb(head + stream_code)
+        rw, _ = peak_rss_mb(head + whole_code)
+        import pandas as pd
+
+        same = pd.read_parquet(segs).equals(pd.read_parquet(whole_segs))
+        print(f"{'segment --method motion':<34} {n_demos:6d} {rows:8d} {mb:9.0f} {rs:9.0f} {rw:7.0f}  "
+              f"{'yes' if same else 'NO'}")
+        lib, whole_lib = work / f"lib-{table.stem}.json", work / f"lib-whole-{table.stem}.json"
+        stream_code = f"learn_dmp({str(table)!r}, {str(segs)!r}, {str(lib)!r}, arm='psmr')"
+        whole_code = (f"t = schema.read_table({str(table)!r}); s = schema.read_table({str(segs)!r}); "
+                      f"lib = fit_actions(t.df, s.df, arm='psmr'); "
+                      f"lib.meta = {{'demonstrations': {str(table)!r}, 'segments': {str(segs)!r}}}; "
+                      f"from surgcli.library import write_library; write_library(lib, {str(whole_lib)!r})")
+        rs, _ = peak_rss_mb(head + stream_code)
+        rw, _ = peak_rss_mb(head + whole_code)
+        same = lib.read_bytes() == whole_lib.read_bytes()
+        print(f"{'learn-dmp --arm psmr':<34} {n_demos:6d} {rows:8d} {mb:9.0f} {rs:9.0f} {rw:7.0f}  "
+              f"{'yes' if same else 'NO'}")
+    print("(streamed: the commands, a chunk of 64 demos at a time; whole: the table read into memory first. "
+          "'table MB' is rows x columns x 8 bytes. learn-dmp keeps the library it writes: ~3 kB an action)")
+    big.unlink()
+
+
+def schema_demos(path: Path) -> list[str]:
+    from surgcli import partitioned
+
+    return list((partitioned.read_meta(path).get("demos") or {}).keys())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demos", type=int, default=2000)
     ap.add_argument("--rlds-gb", type=float, default=2.0)
+    ap.add_argument("--memory-copies", type=int, default=4,
+                    help="the larger table of the memory section: this many copies of the ingested one")
     ap.add_argument("--no-dask", action="store_true", help="skip the LocalCluster runs")
     ap.add_argument("--no-baseline", action="store_true", help="skip the in-memory RLDS ingest")
     ap.add_argument("--keep", type=Path, help="work in this folder and keep it")
@@ -283,6 +360,9 @@ def main() -> None:
         for cmd, label, sec, cpu, same in rows:
             first.setdefault(cmd, sec)
             print(f"{cmd:<10} {label:<16} {sec:8.2f} {first[cmd] / sec:8.2f}x {cpu:11.2f}  {same}")
+
+        # --- bounded memory of segment and learn-dmp ------------------------------------
+        memory_section(work, base, args.memory_copies)
 
         # --- bounded memory on a large RLDS dataset -------------------------------------
         rl = work / "rlds" / "synth" / "1.0.0"
