@@ -60,6 +60,14 @@ def is_dataset_path(path: str | os.PathLike[str]) -> bool:
     return s != "-" and (s.endswith("/") or s.endswith(os.sep) or os.path.isdir(s))
 
 
+def holds_dataset(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a folder holding a Parquet dataset (our index, or Hive ``key=value`` folders)."""
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    return (p / INDEX_FILE).is_file() or any(c.is_dir() and "=" in c.name for c in p.iterdir())
+
+
 def partition_name(demo: str) -> str:
     """Folder name of the partition of ``demo``: ``demo=<URI-encoded id>``."""
     return f"demo={quote(str(demo), safe='')}"

@@ -14,7 +14,8 @@ from surgcli.commands._scale import keep_going_option, scheduler_option
 @handle_errors
 def triangulate_cli(
     left: str = typer.Argument(..., help="Left image, folder of left images or left video; or a frames table "
-                               "(.parquet, from `surg ingest` of a stereo recording).", show_default=False),
+                               "(.parquet or dataset folder, from `surg ingest` of a stereo recording).",
+                               show_default=False),
     right: str | None = typer.Argument(None, help="Right image, folder or video (not with a frames table).",
                                        show_default=False),
     calib: list[Path] | None = typer.Option(None, "--calib", help="Calibration: OpenCV YAML/XML, Kalibr camchain, "
@@ -69,8 +70,11 @@ def triangulate_cli(
     lp = Path(left)
     table = None
     if right is None:
-        if lp.suffix != ".parquet":
-            raise UsageError("give LEFT and RIGHT images, folders or videos, or one frames table (.parquet)")
+        from surgcli.partitioned import holds_dataset
+
+        if lp.suffix != ".parquet" and not holds_dataset(lp):
+            raise UsageError("give LEFT and RIGHT images, folders or videos, or one frames table (.parquet "
+                             "or dataset folder)")
         from surgcli.schema import read_table
 
         table = read_table(lp, kind="frames")

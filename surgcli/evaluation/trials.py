@@ -61,22 +61,19 @@ DECISION_TEXT = {
 # --- reading --------------------------------------------------------------------
 
 def read_rows(path: str | os.PathLike[str], what: str = "table") -> pd.DataFrame:
-    """Read a CSV (header row) or Parquet file into a DataFrame.
+    """Read a CSV (header row) or Parquet file, or a partitioned Parquet dataset, into a DataFrame.
 
     Column names are stripped; CSV text cells keep their text (empty cells are NaN).
     """
     import pandas as pd
 
     p = Path(path)
-    if not p.is_file():
+    if not (p.is_file() or p.is_dir()):
         raise UsageError(f"{p}: no such file")
-    if p.suffix.lower() in (".parquet", ".pq"):
-        import pyarrow as pa
+    if p.is_dir() or p.suffix.lower() in (".parquet", ".pq"):  # a file, or a partitioned dataset folder
+        from surgcli.schema import read_arrow
 
-        try:
-            df = pd.read_parquet(p)
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+        df = read_arrow(p)[0].to_pandas()
     else:
         try:
             df = pd.read_csv(p, skipinitialspace=True, comment="#", dtype=str, keep_default_na=False)

@@ -445,3 +445,43 @@ def test_triangulate_keep_going_skips_a_frame_of_the_wrong_size(runner, sample_d
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("surg: error: 1 frames failed and were skipped (--keep-going): ") and "frame 2" in last
     assert sorted(set(schema.read_table(out).df["frame"])) == [0, 1, 3]
+
+
+# --- every command reads a file or a dataset folder ----------------------------------
+
+def test_every_table_reading_command_takes_a_dataset_folder_as_it_takes_the_file(runner, sample_data, tmp_path):
+    import json
+
+    import pandas as pd
+
+    files, dirs = tmp_path / "f", tmp_path / "d"
+    files.mkdir()
+    dirs.mkdir()
+    stereo = sample_data / "stereo"
+    for out in (files, dirs):
+        tail = "/" if out is dirs else ".parquet"
+        run_ok(runner, ["ingest", sample_data / "jigsaws", "-o", f"{out}/demos{tail}"])
+        run_ok(runner, ["ingest", stereo / "seq", "--calib", stereo / "calib.yaml", "--rate", "30",
+                        "-o", f"{out}/frames{tail}"])
+        run_ok(runner, ["segment", f"{out}/demos{tail}", "--method", "annotations", "-o", f"{out}/segs{tail}"])
+    assert (dirs / "demos" / "_surgcli.json").is_file() and (dirs / "frames").is_dir()
+
+    results = {}
+    for base in (files, dirs):
+        ext = ".parquet" if base is files else ""
+        demos, segs, frames = (str(base / f"{n}{ext}") for n in ("demos", "segs", "frames"))
+        r = {
+            "info": json.loads(run_ok(runner, ["info", demos, "--json"]).stdout)["demos"],
+            "tracking": json.loads(run_ok(runner, ["eval", "tracking", demos, demos, "--select-a", "psml",
+                                                   "--select-b", "psmr", "--json"]).stdout)["all"],
+            "eval": json.loads(run_ok(runner, ["eval", "segments", segs, segs, "--json"]).stdout)["micro"],
+        }
+        run_ok(runner, ["learn-dmp", demos, segs, "--arm", "psmr", "-o", base / "lib.json"])
+        r["lib"] = [a["weights"] for a in json.loads((base / "lib.json").read_text())["actions"]]
+        run_ok(runner, ["triangulate", frames, "-o", base / "needle.parquet"])
+        r["needle"] = pd.read_parquet(base / "needle.parquet").to_dict("list")
+        run_ok(runner, ["plot", "trajectories", demos, segs, "-o", base / "p.png"])
+        r["plot"] = (base / "p.png").stat().st_size > 10_000
+        results[base] = r
+    assert results[files] == results[dirs]
+    assert results[dirs]["plot"] and len(results[dirs]["lib"]) > 0
