@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -1269,3 +1269,132 @@ def draw_overlay(left: np.ndarray, result: NeedlePose | CirclePose | TargetSet, 
                 f"rms={result.rms_residual_m * 1000:.3f} mm n={result.n_points}", (10, 22),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
     return img
+
+
+def _write_png(path: str | os.PathLike[str], img: np.ndarray) -> None:
+    import cv2
+
+    from surgcli.io import atomic_output
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:  # pragma: no cover
+        raise UsageError(f"{path}: could not encode the overlay")
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(buf.tobytes())
+
+
+def is_one_pair(left: str | os.PathLike[str], right: str | os.PathLike[str] | None) -> bool:
+    """Whether ``left`` and ``right`` are two image files (one pair), not frames or a frames table."""
+    lp = Path(left)
+    return right is not None and lp.is_file() and Path(right).is_file() and lp.suffix.lower() in IMAGE_SUFFIXES
+
+
+def triangulate_paths(left: str | os.PathLike[str], right: str | os.PathLike[str] | None,
+                      opts: TriangulateOptions, calib: Sequence[str | os.PathLike[str]] | None = None,
+                      output: str | os.PathLike[str] | None = None, overlay: str | os.PathLike[str] | None = None,
+                      demo: str | None = None, rate: float | None = None, jobs: int = 1,
+                      scheduler: str | None = None, keep_going: bool = False,
+                      on_item: Callable[[Iterable[Any], int | None], Iterable[Any]] | None = None
+                      ) -> dict[str, Any] | None:
+    """``surg triangulate``: one stereo pair to a result, or many frames to an objects table.
+
+    Parameters
+    ----------
+    left, right : path
+        Two images (one pair), two folders of images or two videos (many
+        frames); or ``left`` a frames table (``.parquet`` file or dataset folder)
+        and ``right`` None.
+    opts : TriangulateOptions
+    calib : sequence of path, optional
+        Calibration file(s) (:func:`surgcli.calibration.read_calibration`);
+        default for a frames table: the one named in its metadata.
+    output : path, optional
+        Many frames: the objects table (``-`` = stdout; required). Not used
+        for one pair: its result is returned.
+    overlay : path, optional
+        One pair: draw the fit on the left image into this PNG.
+    demo, rate : optional
+        Many frames from folders or videos: demo id (default from the name)
+        and frame rate, Hz (default the video's, 30 for images).
+    jobs, scheduler, keep_going : optional
+        Many frames: ``jobs`` threads (processes with ``keep_going``), or a
+        Dask scheduler (:func:`triangulate_frames`); the rows are the same.
+    on_item : callable, optional
+        ``on_item(frames, total)`` wraps the iterator over frames (progress).
+
+    Returns
+    -------
+    dict or None
+        One pair: the result as JSON (``center``, ``quaternion`` … in metres,
+        left-camera frame, and ``calib``). Many frames: None (the table is written).
+
+    Raises
+    ------
+    UsageError
+        Inputs that do not form a pair, frames or a frames table; no calibration.
+    DataError
+        Unreadable images or tables; with ``keep_going``, after writing, the frames skipped.
+    """
+    from surgcli.calibration import read_calibration
+    from surgcli.partitioned import holds_dataset
+
+    lp = Path(left)
+    table = None
+    if right is None:
+        if lp.suffix != ".parquet" and not holds_dataset(lp):
+            raise UsageError("give LEFT and RIGHT images, folders or videos, or one frames table (.parquet "
+                             "or dataset folder)")
+        from surgcli.schema import read_table
+
+        table = read_table(lp, kind="frames")
+        if not calib:
+            saved = (table.meta.get("source") or {}).get("calib")
+            if not saved:
+                raise UsageError(f"{lp}: the frames table names no calibration; give --calib FILE")
+            calib = [Path(p) for p in saved]
+    if not calib:
+        raise UsageError("--calib FILE is required (stereo calibration)")
+    cal = read_calibration([Path(p) for p in calib])
+    rp = Path(right) if right is not None else None
+    if table is None and rp is not None and is_one_pair(lp, rp):
+        a, b = read_image(lp), read_image(rp)
+        rect = Rectifier(cal)
+        res = triangulate_pair(a, b, rect, opts, names=(str(left), str(right)))
+        if overlay is not None:
+            _write_png(overlay, draw_overlay(a, res, rect))
+        doc = res.to_json()
+        doc["calib"] = cal.source
+        return doc
+    if overlay is not None:
+        raise UsageError("--overlay draws one pair; give two images")
+    if output is None:
+        raise UsageError("-o OBJECTS.parquet is required for many frames")
+    if table is not None:
+        frames = frames_table_pairs(table, base=lp.parent)
+        total: int | None = len(table.df)
+        demos_meta: dict[str, dict[str, object]] = {d: {} for d in table.df["demo"].unique().tolist()}
+    else:
+        assert rp is not None
+        frames = stereo_frames(lp, rp, demo=demo, rate=rate)
+        total = None
+        demos_meta = {}
+    skipped: list[Any] = []
+    df, failed = triangulate_frames(frames, cal, opts, jobs=jobs,
+                                    on_item=(lambda it: on_item(it, total)) if on_item else None,
+                                    scheduler=scheduler, keep_going=keep_going, failures=skipped)
+    from surgcli.schema import new_metadata, write_table
+
+    for d in df["demo"].unique().tolist():
+        demos_meta.setdefault(d, {})
+    meta = new_metadata("objects", source={"command": "triangulate", "target": opts.target,
+                                           "hsv": [list(opts.low), list(opts.high)],
+                                           "calib": [str(p) for p in calib],
+                                           "inputs": [str(left)] + ([str(right)] if right else [])},
+                        units="m", frame="left camera (x right, y down, z forward)", demos=demos_meta,
+                        failed_frames=int(failed))
+    write_table(df, meta, output)
+    if skipped:
+        from surgcli.parallel import check_failures
+
+        check_failures(skipped, None, "frames")
+    return None

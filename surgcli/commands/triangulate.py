@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import typer
 
@@ -49,7 +48,6 @@ def triangulate_cli(
 ) -> None:
     """Triangulate a needle (6-DoF pose), a pattern circle or targets; metres, left-camera frame."""
     from surgcli import stereo
-    from surgcli.calibration import read_calibration
     from surgcli.errors import UsageError
     from surgcli.vision import PRESETS, resolve_range
 
@@ -67,87 +65,21 @@ def triangulate_cli(
         raise UsageError(f"--epipolar-tol and --min-area must be positive, got {epipolar_tol} and {min_area}")
     opts = stereo.TriangulateOptions(target=target, low=low, high=high, region=region, min_area=min_area,
                                      epipolar_tol_px=epipolar_tol)
-    lp = Path(left)
-    table = None
-    if right is None:
-        from surgcli.partitioned import holds_dataset
-
-        if lp.suffix != ".parquet" and not holds_dataset(lp):
-            raise UsageError("give LEFT and RIGHT images, folders or videos, or one frames table (.parquet "
-                             "or dataset folder)")
-        from surgcli.schema import read_table
-
-        table = read_table(lp, kind="frames")
-        if not calib:
-            saved = (table.meta.get("source") or {}).get("calib")
-            if not saved:
-                raise UsageError(f"{lp}: the frames table names no calibration; give --calib FILE")
-            calib = [Path(p) for p in saved]
-    if not calib:
-        raise UsageError("--calib FILE is required (stereo calibration)")
-    cal = read_calibration(list(calib))
-    rp = Path(right) if right is not None else None
-    single = table is None and rp is not None and lp.is_file() and rp.is_file() \
-        and lp.suffix.lower() in stereo.IMAGE_SUFFIXES
-    if single:
-        assert rp is not None
-        a, b = stereo.read_image(lp), stereo.read_image(rp)
-        rect = stereo.Rectifier(cal)
-        res = stereo.triangulate_pair(a, b, rect, opts, names=(left, str(right)))
-        if overlay is not None:
-            _write_png(overlay, stereo.draw_overlay(a, res, rect))
-        doc = res.to_json()
-        doc["calib"] = cal.source
-        if output != "-":
-            write_json(output, doc)
-        elif json_:
-            echo_json(doc)
-        else:
-            _print_result(doc)
+    single = stereo.is_one_pair(left, right)
+    if not single:
+        check_binary_stdout(output)
+    doc = stereo.triangulate_paths(left, right, opts, calib=calib or None, output=None if single else output,
+                                   overlay=overlay, demo=demo, rate=rate, jobs=jobs, scheduler=scheduler,
+                                   keep_going=keep_going,
+                                   on_item=lambda it, total: track(it, total=total, description="triangulate"))
+    if doc is None:
         return
-    if overlay is not None:
-        raise UsageError("--overlay draws one pair; give two images")
-    check_binary_stdout(output)
-    if table is not None:
-        frames = stereo.frames_table_pairs(table, base=lp.parent)
-        total = len(table.df)
-        demos_meta: dict[str, dict[str, object]] = {d: {} for d in table.df["demo"].unique().tolist()}
+    if output != "-":
+        write_json(output, doc)
+    elif json_:
+        echo_json(doc)
     else:
-        assert rp is not None
-        frames = stereo.stereo_frames(lp, rp, demo=demo, rate=rate)
-        total = None
-        demos_meta = {}
-    skipped: list = []
-    df, failed = stereo.triangulate_frames(frames, cal, opts, jobs=jobs,
-                                           on_item=lambda it: track(it, total=total, description="triangulate"),
-                                           scheduler=scheduler, keep_going=keep_going, failures=skipped)
-    from surgcli.schema import new_metadata, write_table
-
-    for d in df["demo"].unique().tolist():
-        demos_meta.setdefault(d, {})
-    meta = new_metadata("objects", source={"command": "triangulate", "target": target,
-                                           "hsv": [list(low), list(high)], "calib": [str(p) for p in calib],
-                                           "inputs": [left] + ([right] if right else [])},
-                        units="m", frame="left camera (x right, y down, z forward)", demos=demos_meta,
-                        failed_frames=int(failed))
-    write_table(df, meta, output)
-    if skipped:
-        from surgcli.parallel import check_failures
-
-        check_failures(skipped, None, "frames")
-
-
-def _write_png(path: Path, img: Any) -> None:
-    import cv2
-
-    from surgcli.errors import UsageError
-    from surgcli.io import atomic_output
-
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:  # pragma: no cover
-        raise UsageError(f"{path}: could not encode the overlay")
-    with atomic_output(path) as tmp:
-        tmp.write_bytes(buf.tobytes())
+        _print_result(doc)
 
 
 def _print_result(doc: dict) -> None:
