@@ -52,6 +52,8 @@ COMPRESSION = "zstd"
 #: A Parquet file gets a row group once this many rows or bytes of whole demos are gathered.
 ROW_GROUP_ROWS = 131072
 ROW_GROUP_BYTES = 64 * 1024 * 1024
+#: Streaming readers decode a file this many rows at a time.
+BATCH_ROWS = 16384
 
 
 def is_dataset_path(path: str | os.PathLike[str]) -> bool:
@@ -633,9 +635,8 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
                ) -> Iterator[tuple[str, pd.DataFrame]]:
     """Yield ``(demo, rows)`` one demo at a time from a Parquet file or dataset.
 
-    Memory is bounded by one partition (dataset) or one row group (file) plus
-    one demo: a file written by :class:`TableWriter` has row groups of whole demos
-    of about :data:`ROW_GROUP_ROWS` rows.
+    Memory is bounded by one partition (dataset) or one batch of
+    :data:`BATCH_ROWS` rows (file), plus one demo.
 
     Parameters
     ----------
@@ -665,7 +666,9 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
         except Exception as exc:
             raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
         cols = None if columns is None else list(dict.fromkeys(["demo", *columns]))
-        tables = (pf.read_row_group(i, columns=cols) for i in range(pf.num_row_groups))
+        # record batches, not whole row groups: a row group of ROW_GROUP_ROWS rows of a wide table
+        # is ~100 MB decoded, a batch a tenth of it
+        tables = (pa.Table.from_batches([b]) for b in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols))
     carry: pa.Table | None = None
     carry_demo: str | None = None
     for t in tables:

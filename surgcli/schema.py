@@ -507,7 +507,7 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
                 select: Callable[[str], bool] | None = None) -> Iterator[Table]:
     """Read a table a chunk of whole demos at a time, validated as :func:`read_table` does.
 
-    Memory holds one chunk (and one Parquet row group or dataset partition), not
+    Memory holds one chunk (and a batch of a Parquet file, or one dataset partition), not
     the table, so per-demo commands run over tables larger than memory. Standard
     input cannot be streamed and is read whole, as one chunk.
 
