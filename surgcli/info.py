@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import os
-from typing import Any
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from surgcli.schema import Table
 
 
 def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -18,37 +22,22 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
         samples, duration (s), rate (Hz), arms and columns, gesture counts;
         or segment counts per label and mean duration.
     """
-    from surgcli.schema import arms, read_table
+    from surgcli.schema import iter_chunks, peek_kind, read_table
 
     p = str(path)
     if p.endswith(".json") or (p.endswith(".parquet") and _is_library(p)):
         from surgcli import library
 
         return library.summarize(library.read_library(p))  # type: ignore[attr-defined]
+    if peek_kind(path) == "demonstrations":  # a chunk of demos at a time: tables larger than memory
+        return _summarize_demonstrations(p, iter_chunks(path, kind="demonstrations"))
     table = read_table(path)
     df, meta = table.df, table.meta
+    if table.kind == "demonstrations":  # standard input
+        return _summarize_demonstrations(p, iter([table]))
     out: dict[str, Any] = {"path": p, "kind": table.kind, "schema_version": meta.get("schema_version"),
                            "rows": int(len(df)), "demos": int(df["demo"].nunique()) if len(df) else 0}
-    if table.kind == "demonstrations":
-        per: list[dict[str, Any]] = []
-        for name, g in df.groupby("demo", sort=False):
-            t = g["t"].to_numpy(dtype=float)
-            dt = np.diff(t)
-            per.append({"demo": name, "samples": int(len(g)),
-                        "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
-                        "rate_hz": float(1.0 / np.median(dt)) if len(dt) else None})
-        out["samples"] = int(len(df))
-        out["duration_s"] = float(sum(d["duration_s"] for d in per))
-        out["rate_hz"] = meta.get("rate_hz")
-        out["arms"] = {a: [c[len(a) + 1:] for c in df.columns if c.startswith(a + "_")] for a in arms(df.columns)}
-        out["columns"] = list(map(str, df.columns))
-        if "gesture" in df.columns:
-            counts = df["gesture"].dropna().value_counts()
-            out["gesture_frames"] = {str(k): int(v) for k, v in sorted(counts.items(), key=_gkey)}
-            out["unlabelled_frames"] = int(df["gesture"].isna().sum())
-        out["per_demo"] = per
-        out["source"] = meta.get("source")
-    elif table.kind == "segments":
+    if table.kind == "segments":
         dur = (df["stop"] - df["start"]).to_numpy()
         out["segments"] = int(len(df))
         out["methods"] = sorted(map(str, df["method"].unique()))
@@ -56,6 +45,47 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
         out["mean_frames"] = float(dur.mean()) if len(dur) else 0.0
     else:
         out["columns"] = list(map(str, df.columns))
+    return out
+
+
+def _summarize_demonstrations(path: str, chunks: Iterator[Table]) -> dict[str, Any]:
+    """:func:`summarize` of a demonstrations table given as chunks of whole demos."""
+    import pandas as pd
+
+    from surgcli.schema import arms
+
+    per: list[dict[str, Any]] = []
+    gestures: pd.Series | None = None
+    unlabelled = 0
+    rows = 0
+    first: Table | None = None
+    for table in chunks:
+        first = first or table
+        df = table.df
+        rows += len(df)
+        for name, g in df.groupby("demo", sort=False):
+            t = g["t"].to_numpy(dtype=float)
+            dt = np.diff(t)
+            per.append({"demo": name, "samples": int(len(g)),
+                        "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
+                        "rate_hz": float(1.0 / np.median(dt)) if len(dt) else None})
+        if "gesture" in df.columns:
+            counts = df["gesture"].dropna().value_counts()
+            gestures = counts if gestures is None else gestures.add(counts, fill_value=0)
+            unlabelled += int(df["gesture"].isna().sum())
+    assert first is not None  # iter_chunks yields at least one chunk
+    meta, columns = first.meta, first.df.columns
+    out: dict[str, Any] = {"path": path, "kind": "demonstrations", "schema_version": meta.get("schema_version"),
+                           "rows": int(rows), "demos": len(per), "samples": int(rows),
+                           "duration_s": float(sum(d["duration_s"] for d in per)), "rate_hz": meta.get("rate_hz"),
+                           "arms": {a: [c[len(a) + 1:] for c in columns if c.startswith(a + "_")]
+                                    for a in arms(columns)},
+                           "columns": list(map(str, columns))}
+    if gestures is not None:
+        out["gesture_frames"] = {str(k): int(v) for k, v in sorted(gestures.items(), key=_gkey)}
+        out["unlabelled_frames"] = unlabelled
+    out["per_demo"] = per
+    out["source"] = meta.get("source")
     return out
 
 

@@ -456,6 +456,25 @@ def read_arrow(path: str | os.PathLike[str]) -> tuple[pa.Table, dict[str, Any]]:
     return table, meta
 
 
+def peek_kind(path: str | os.PathLike[str]) -> str | None:
+    """The kind of a table file or dataset from its metadata (or its column names), without reading rows.
+
+    None for standard input, a missing or unreadable file, or columns that match
+    no kind: :func:`read_table` then says what is wrong.
+    """
+    from surgcli import partitioned
+    from surgcli.io import is_stdio
+
+    if is_stdio(path) or not os.path.exists(path):
+        return None
+    try:
+        meta = partitioned.read_meta(path)
+        kind = meta.get("kind") if meta else guess_kind(partitioned.column_names(path))
+    except Exception:  # unreadable: read_table reports it
+        return None
+    return str(kind) if kind in KINDS else None
+
+
 def read_table(path: str | os.PathLike[str], kind: str | Iterable[str] | None = None) -> Table:
     """Read and validate a schema table.
 

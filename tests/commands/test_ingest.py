@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from typer.testing import CliRunner
 
 from surgcli.cli import app
 from surgcli.schema import read_table
@@ -42,6 +43,28 @@ def test_info_reads_stdin(runner, sample_data: Path, tmp_path: Path):
     runner.invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
     r = runner.invoke(app, ["info", "-", "--json"], input=out.read_bytes())
     assert r.exit_code == 0 and json.loads(r.stdout)["demos"] == 4
+
+
+def test_info_streams_a_demonstrations_table_and_sums_the_chunks(sample_data: Path, tmp_path: Path, monkeypatch):
+    # bounded memory: info reads a chunk of demos at a time; a chunk per demo gives the same summary
+    from surgcli import info, schema
+
+    out = tmp_path / "d.parquet"
+    CliRunner().invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
+    whole = info.summarize(out)
+    real = schema.iter_chunks
+    sizes = []
+
+    def one_demo_each(path, kind="demonstrations", demos_per_chunk=64, select=None):
+        for chunk in real(path, kind=kind, demos_per_chunk=1, select=select):
+            sizes.append(chunk.df["demo"].nunique())
+            yield chunk
+
+    monkeypatch.setattr(schema, "iter_chunks", one_demo_each)
+    assert info.summarize(out) == whole and sizes == [1, 1, 1, 1]
+    df = schema.read_table(out).df
+    assert whole["gesture_frames"] == {k: int(v) for k, v in df["gesture"].value_counts().items()}
+    assert [d["samples"] for d in whole["per_demo"]] == df.groupby("demo", sort=False).size().tolist()
 
 
 def _trial_copy(sample_data: Path, tmp_path: Path) -> Path:
