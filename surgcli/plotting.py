@@ -79,6 +79,60 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> None:
         fig.savefig(tmp, format=suffix[1:], dpi=fig.dpi)
 
 
+def demo_rows(path: str | os.PathLike[str], demo: str | None = None, prefer: Sequence[str] = ()) -> pd.DataFrame:
+    """The rows of one demo of a demonstrations table, read a demo at a time (not the whole table).
+
+    Parameters
+    ----------
+    path : path
+        A demonstrations file or dataset folder (``-``: standard input, read whole).
+    demo : str, optional
+        The demo; default the first of ``prefer`` that the table holds, else its first demo.
+    prefer : sequence of str
+        Demos to choose when ``demo`` is not given.
+
+    Raises
+    ------
+    UsageError
+        No demo ``demo`` in the table (the error lists the ones found).
+    """
+    from surgcli import partitioned
+    from surgcli.io import is_stdio
+    from surgcli.schema import iter_chunks, read_table
+
+    if is_stdio(path):
+        return read_table(path, kind="demonstrations").df
+    try:
+        names = list(partitioned.read_meta(path).get("demos") or {})
+    except Exception:  # unreadable: iter_chunks says what is wrong
+        names = []
+    wanted = [demo] if demo is not None else [p for p in prefer if p]
+    if demo is None and names:
+        wanted = [p for p in wanted if p in names]
+    first: pd.DataFrame | None = None
+    seen: list[str] = []
+    for chunk in iter_chunks(path, kind="demonstrations", demos_per_chunk=1):
+        df = chunk.df
+        if not len(df):
+            break
+        name = str(df["demo"].iloc[0])
+        seen.append(name)
+        if name in wanted:
+            return df
+        if first is None:
+            first = df
+            if demo is None and not wanted:
+                break
+    if demo is not None:
+        raise UsageError(f"{path}: no demo {demo!r}; found {', '.join(seen[:10])}")
+    if first is None:
+        raise DataError(f"{path}: the table has no rows")
+    n = len(names) or len(seen)
+    if n > 1:
+        log.info(f"{path}: plotting demo {seen[0]} of {n} (choose with --demo)")
+    return first
+
+
 def _pick_demo(df: pd.DataFrame, demo: str | None, source: object) -> tuple[str, pd.DataFrame]:
     demos = list(dict.fromkeys(df["demo"].astype(str)))
     if not demos:
@@ -412,13 +466,15 @@ def plot(kind: str, inputs: Sequence[str], output: str | os.PathLike[str], demo:
         from surgcli.schema import read_table
 
         if kind == "trajectories":
-            demos = read_table(inputs[0], kind="demonstrations").df
+            demos = demo_rows(inputs[0], demo)
             segs = read_table(inputs[1], kind="segments").df if len(inputs) > 1 else None
             fig = plot_trajectories(demos, segs, demo=demo, arm=arm, size=size or DEFAULT_SIZE, dpi=dpi,
                                     source=inputs[0])
         else:
             roll = read_table(inputs[0], kind="demonstrations").df
-            demos = read_table(inputs[1], kind="demonstrations").df
+            first = str(roll["demo"].iloc[0]) if len(roll) else ""
+            # learn-dmp names actions {demo}/{index}[/{arm}]: the demo of the first action, else the first
+            demos = demo_rows(inputs[1], demo, prefer=[first, first.split("/")[0]])
             segs = read_table(inputs[2], kind="segments").df if len(inputs) > 2 else None
             fig = plot_rollout(roll, demos, demo=demo, arm=arm, actions=actions, t_range=t_range, segments=segs,
                                size=size or DEFAULT_SIZE, dpi=dpi, source=inputs[0], demo_source=inputs[1])

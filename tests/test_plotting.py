@@ -142,3 +142,38 @@ def test_rollout_draws_the_demonstrated_segment():
     assert _demonstrated_span(d, "d1", "lift", segments_table().iloc[:2]) is None
     # learn-dmp's action names {demo}/{index} pick the segment of that index, whatever its label
     assert _demonstrated_span(d, "d1", "x", segments_table(), action="d1/2") == (80, 120)
+
+
+def test_demo_rows_reads_up_to_the_demo_it_draws(tmp_path, monkeypatch):
+    # bounded memory: plot reads a demo at a time and stops at the one it draws
+    from surgcli import plotting, schema
+    from tests.dmp_fixtures import demos_table, smooth_segment
+
+    parts = []
+    for k in range(4):
+        d, _ = demos_table([smooth_segment(n=60)])
+        parts.append(d.assign(demo=f"d{k}"))
+    import pandas as pd
+
+    df = pd.concat(parts, ignore_index=True)
+    path = tmp_path / "demos.parquet"
+    schema.write_table(df, schema.new_metadata("demonstrations", demos={f"d{k}": {} for k in range(4)}), path)
+    read = []
+    real = schema.iter_chunks
+
+    def spy(*args, **kwargs):
+        for chunk in real(*args, **kwargs):
+            read.append(str(chunk.df["demo"].iloc[0]))
+            yield chunk
+
+    monkeypatch.setattr(schema, "iter_chunks", spy)
+    got = plotting.demo_rows(path, "d2")
+    assert read == ["d0", "d1", "d2"] and set(got["demo"]) == {"d2"} and len(got) == 60
+    read.clear()
+    assert set(plotting.demo_rows(path)["demo"]) == {"d0"} and read == ["d0"]
+    read.clear()
+    assert set(plotting.demo_rows(path, prefer=["d3/1", "d3"])["demo"]) == {"d3"}
+    read.clear()
+    assert set(plotting.demo_rows(path, prefer=["zz"])["demo"]) == {"d0"} and read == ["d0"]
+    with pytest.raises(UsageError, match="no demo 'zz'; found d0, d1, d2, d3"):
+        plotting.demo_rows(path, "zz")
