@@ -30,7 +30,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -141,17 +141,26 @@ def default_state(columns: Sequence[str]) -> tuple[list[str], str]:
     return out, "arms"
 
 
-def plan_action(df: pd.DataFrame, state: list[str], action: str | None, state_kind: str) -> ActionPlan:
+def plan_action(df: pd.DataFrame, state: list[str], action: str | None, state_kind: str,
+                present: Collection[str] | None = None) -> ActionPlan:
     """Decide the action vector (see :class:`ActionPlan`).
 
     Parameters
     ----------
+    df : DataFrame
+        The table, or a chunk of it (for its columns and their types).
     action : str or None
         ``None`` (default: the table's ``action_k`` columns where it has them
         (RLDS); else the setpoint where recorded, the next state elsewhere),
         ``setpoint``, ``next-state``, ``delta`` or comma-separated columns.
+    present : collection of str, optional
+        The columns with at least one value in the whole table (default: in ``df``).
     """
     cols = list(df.columns)
+
+    def recorded(c: str) -> bool:
+        return c in present if present is not None else bool(df[c].notna().any())
+
     if action is None:
         acts = sorted((c for c in cols if c.startswith("action_") and c[7:].isdigit()), key=lambda c: int(c[7:]))
         if acts:  # a policy dataset (RLDS) brings its own actions
@@ -163,7 +172,7 @@ def plan_action(df: pd.DataFrame, state: list[str], action: str | None, state_ki
         sources: list[dict[str, Any]] = []
         for i, c in enumerate(state):
             sp = _setpoint_of(c)
-            if sp is not None and sp in df.columns and df[sp].notna().any():
+            if sp is not None and sp in df.columns and recorded(sp):
                 names.append(sp)
                 sources.append({"name": sp, "from": sp})
             elif action == "setpoint":
@@ -832,11 +841,87 @@ def _check_output(output: Path) -> None:
             raise UsageError(f"{output}: exists and is not a LeRobot dataset; remove it or choose another -o")
 
 
-def _detect_fps(demos: list[tuple[str, pd.DataFrame]], meta: dict[str, Any]) -> float:
+class _DemoChunks:
+    """A demonstrations table as chunks of whole demos, read again on each pass (a path), or one table."""
+
+    def __init__(self, source: Any) -> None:
+        from surgcli.schema import Table
+
+        self.table: Table | None = None
+        self.path: Path | None = None
+        if isinstance(source, Table) or str(source) == "-":
+            self.table = _load(source, "demonstrations")
+            self.meta = self.table.meta
+        else:
+            self.path = Path(source)
+            if not self.path.exists():
+                raise UsageError(f"{self.path}: no such file")
+
+    def chunks(self, select: Callable[[str], bool] | None = None) -> Iterator[pd.DataFrame]:
+        from surgcli.schema import iter_chunks
+
+        if self.table is not None:
+            yield self.table.df
+            return
+        assert self.path is not None
+        for chunk in iter_chunks(self.path, kind="demonstrations", select=select):
+            self.meta = chunk.meta
+            yield chunk.df
+
+    def demos(self) -> Iterator[tuple[str, pd.DataFrame]]:
+        """``(demo, rows)`` in table order."""
+        for df in self.chunks():
+            groups = df.groupby("demo", sort=False).indices
+            for d in dict.fromkeys(df["demo"].to_numpy().tolist()):
+                yield str(d), df.iloc[groups[d]]
+
+
+def _demo_chunks(source: Any) -> tuple[_DemoChunks, pd.DataFrame]:
+    """The chunks of ``source`` and its first chunk (checked, with its metadata)."""
+    c = _DemoChunks(source)
+    return c, next(c.chunks())
+
+
+@dataclass
+class _Scan:
+    rows: int
+    demos: list[str]
+    present: set[str]  # columns with at least one value
+    complete: set[str]  # columns with no null
+    dts: np.ndarray  # time steps within demos, s (only when asked)
+
+
+def _scan(chunks: _DemoChunks, columns: Sequence[str], flags: Sequence[str], need_dt: bool) -> _Scan:
+    """One pass over the ``demo, frame, t`` and the given columns of every chunk."""
+    want = set(columns) | set(flags)
+    rows = 0
+    demos: list[str] = []
+    present: set[str] = set()
+    incomplete: set[str] = set()
+    dts: list[np.ndarray] = []
+    for df in chunks.chunks(select=lambda c: c in want):
+        rows += len(df)
+        demos.extend(str(d) for d in dict.fromkeys(df["demo"].to_numpy().tolist()))
+        for c in want:
+            if c in df.columns:
+                nn = df[c].notna()
+                if nn.any():
+                    present.add(c)
+                if not nn.all():
+                    incomplete.add(c)
+        if need_dt:
+            for idx in df.groupby("demo", sort=False).indices.values():
+                if len(idx) > 1:
+                    dts.append(np.diff(df["t"].to_numpy(dtype=float)[idx]))
+    return _Scan(rows, demos, present, set(flags) - incomplete,
+                 np.concatenate(dts) if dts else np.zeros(0))
+
+
+def _detect_fps(dts: np.ndarray, meta: dict[str, Any]) -> float:
+    """The table's rate: its ``rate_hz``, else the median of its time steps ``dts`` (s), rounded when whole."""
     rate = meta.get("rate_hz")
     if rate:
         return float(rate)
-    dts = np.concatenate([np.diff(d["t"].to_numpy(dtype=float)) for _, d in demos if len(d) > 1] or [np.zeros(0)])
     if not len(dts):
         raise UsageError("cannot tell the frame rate of one-sample demos; give --fps")
     est = 1.0 / float(np.median(dts))
@@ -935,12 +1020,9 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         raise UsageError("chunks_size and file size limits must be positive")
     gop = keyframe_interval or DEFAULT_KEYFRAME_INTERVAL
 
-    table = _load(source, "demonstrations")
     src_name = source if not hasattr(source, "df") else "<table>"
-    df = table.df
-    meta = table.meta
-    if len(df) == 0:
-        raise DataError(f"{src_name}: the demonstrations table has no rows")
+    chunks, df = _demo_chunks(source)  # df: the first chunk (a chunk of whole demos)
+    meta = chunks.meta
     cols = list(df.columns)
     if state is None:
         state_cols, state_kind = default_state(cols)
@@ -948,14 +1030,17 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         spec = state if isinstance(state, str) else ",".join(state)
         state_cols, state_kind = _expand(spec, cols, "--state"), "columns"
         _numeric(df, state_cols, "--state")
-    plan = plan_action(df, state_cols, action, state_kind)
-
-    demo_values = df["demo"].to_numpy()
-    order = list(dict.fromkeys(demo_values.tolist()))
-    groups = df.groupby("demo", sort=False).indices
-    demos = [(str(d), df.iloc[groups[d]]) for d in order]
+    # what the whole table decides (setpoints present, reward and done flags, the rate), from a
+    # first pass over only those columns: memory holds a chunk, not the table
+    setpoints = [sp for sp in map(_setpoint_of, state_cols) if sp is not None and sp in cols]
+    flags = [c for c in ("reward", "is_terminal") if c in cols]
+    scan = _scan(chunks, setpoints, flags, need_dt=fps is None and not meta.get("rate_hz"))
+    if scan.rows == 0:
+        raise DataError(f"{src_name}: the demonstrations table has no rows")
+    plan = plan_action(df, state_cols, action, state_kind, present=scan.present)
+    order = scan.demos
     resample = fps is not None
-    rate = float(fps) if fps is not None else _detect_fps(demos, meta)
+    rate = float(fps) if fps is not None else _detect_fps(scan.dts, meta)
     fmt = (meta.get("source") or {}).get("format")
 
     seg_df = None
@@ -996,9 +1081,9 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                              "hold images; writing them as video needs PyAV: pip install 'surgcli[video]'") from None
 
     extra_cols = {}
-    if "reward" in df.columns and df["reward"].notna().all():
+    if "reward" in scan.complete:
         extra_cols["next.reward"] = "reward"
-    if "is_terminal" in df.columns and df["is_terminal"].notna().all():
+    if "is_terminal" in scan.complete:
         extra_cols["next.done"] = "is_terminal"
 
     demos_meta = meta.get("demos") or {}
@@ -1008,9 +1093,9 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
         writer = _Writer(tmp, ver, rate, chunks_size, data_files_size_in_mb, video_files_size_in_mb,
                          video_plans, codec, gop, frames_base, table_base)
         try:
-            items: Iterable[Any] = enumerate(demos)
+            items: Iterable[Any] = enumerate(chunks.demos())
             if on_episode is not None:
-                items = on_episode(items, len(demos))
+                items = on_episode(items, len(order))
             for e, (demo, ddf) in items:
                 dm = demos_meta.get(demo) or {}
                 task_of_demo = str(dm.get("task") or DEFAULT_TASK)
@@ -1065,7 +1150,7 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
             read_lerobot(tmp, check=True)
         except DataError as exc:
             raise DataError(f"{out}: self-check of the written dataset failed: {exc}") from None
-        report = ExportReport(path=out, version=ver, episodes=len(demos), frames=writer.total_frames, fps=rate,
+        report = ExportReport(path=out, version=ver, episodes=len(order), frames=writer.total_frames, fps=rate,
                               tasks=len(writer.tasks), subtasks=len(writer.subtasks) if seg_df is not None else 0,
                               video_keys=[v.key for v in video_plans],
                               resampled=bool(provenance["timing"]["resampled"]))

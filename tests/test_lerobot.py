@@ -840,3 +840,38 @@ def test_episode_too_long_for_float32_timestamps(tmp_path: Path):
     with pytest.raises(DataError, match=r"episode 0 \(demo 'demo0'\) lasts 2099.9 s: from frame 14339 .*float32"):
         export_lerobot(long, tmp_path / "long", "3.0")
     assert not (tmp_path / "long").exists()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_export_streams_the_demonstrations_a_chunk_at_a_time(tmp_path: Path, version: str, monkeypatch):
+    # bounded memory: a demonstrations file is read a chunk of demos at a time (a first pass over
+    # demo, frame, t and the setpoint and flag columns, then the episodes); one demo per chunk
+    # writes the same dataset, file for file
+    from surgcli import schema
+
+    jitter = lambda d, n: np.where(np.arange(n) % 3 == 1, 0.002, 0.0)  # noqa: E731  irregular: no rate_hz
+    tbl = synthetic(lengths=(40, 25, 31, 18), jitter=jitter)
+    df = tbl.df.copy()
+    df["reward"] = 0.0
+    df.loc[df.index[-1], "reward"] = np.nan  # a reward missing in the last demo: no next.reward
+    src = tmp_path / "demos.parquet"
+    schema.write_table(df, tbl.meta, src)
+    export_lerobot(src, tmp_path / "whole", version, fps=50.0)
+    real = schema.iter_chunks
+    seen = []
+
+    def one_demo_each(path, kind="demonstrations", demos_per_chunk=64, select=None):
+        for chunk in real(path, kind=kind, demos_per_chunk=1, select=select):
+            seen.append((chunk.df["demo"].nunique(), len(chunk.df.columns)))
+            yield chunk
+
+    monkeypatch.setattr(schema, "iter_chunks", one_demo_each)
+    export_lerobot(src, tmp_path / "chunked", version, fps=50.0)
+    assert {n for n, _ in seen} == {1} and min(c for _, c in seen) < len(df.columns)  # the narrow first pass
+    files = sorted(p.relative_to(tmp_path / "whole") for p in (tmp_path / "whole").rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(tmp_path / "chunked") for p in (tmp_path / "chunked").rglob("*")
+                           if p.is_file())
+    for f in files:
+        assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "chunked" / f).read_bytes(), f
+    info = json.loads((tmp_path / "whole" / "meta" / "info.json").read_text())
+    assert "next.reward" not in info["features"] and info["surgcli"]["action"]["mode"] == "setpoint"
