@@ -692,10 +692,10 @@ class _Seg:
     frame_pose: FloatArray  # (7,)
 
 
-def _frame_pose_at(objects: pd.DataFrame, demo: str, obj: str, t: float, where: str) -> FloatArray:
+def _frame_pose_at(sel: pd.DataFrame, demo: str, obj: str, t: float, where: str) -> FloatArray:
+    """Pose ``(7,)`` of object ``obj`` at time ``t`` (s) from its rows ``sel`` of the objects table in ``demo``."""
     from surgcli.kinematics import interp_linear, slerp
 
-    sel = objects[(objects["demo"] == demo) & (objects["object"] == obj)]
     if "ok" in sel.columns:
         sel = sel[sel["ok"].fillna(True).astype(bool)]
     if len(sel) == 0:
@@ -752,6 +752,15 @@ class _Extractor:
         self.seen: set[str] = set()
         self.skipped = 0
         self.count = 0
+        self._objects_of: dict[tuple[str, str], Any] | None = None
+
+    def _object_rows(self, demo: str, obj: str) -> pd.DataFrame:
+        """The objects table's rows of ``obj`` in ``demo`` (indexed once, not searched per segment)."""
+        assert self.objects is not None
+        if self._objects_of is None:
+            o = self.objects
+            self._objects_of = o.groupby([o["demo"].astype(str), o["object"].astype(str)], sort=False).indices
+        return self.objects.iloc[self._objects_of.get((demo, obj), np.zeros(0, dtype=np.int64))]
 
     def _select(self, columns: Sequence[str]) -> dict[str, list[tuple[int, Any, str]]]:
         """The (order key, segment row, arm) to learn, by demo."""
@@ -840,7 +849,7 @@ class _Extractor:
                 target = self.targets.get(label, self.targets.get("*"))
                 t = t_all[i0:i1] - t_all[i0]
                 if target is not None and self.objects is not None:
-                    fp = _frame_pose_at(self.objects, demo, target, float(t_all[i0]), where)
+                    fp = _frame_pose_at(self._object_rows(demo, target), demo, target, float(t_all[i0]), where)
                 else:
                     fp = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
                 out.append((key, _Seg(name, label, a, demo, int(r.start), int(r.stop), t, pos, quat, jaw,

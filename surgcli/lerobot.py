@@ -931,7 +931,8 @@ def _detect_fps(dts: np.ndarray, meta: dict[str, Any]) -> float:
 
 def _segment_rows(segments: pd.DataFrame, demo: str, frames: np.ndarray, label_text: dict[str, str],
                   source: object) -> np.ndarray:
-    seg = segments[segments["demo"] == demo].sort_values("start")
+    """Per-frame subtask text of one demo from its rows of the segments table (``segments``)."""
+    seg = segments.sort_values("start")
     out = np.full(len(frames), UNLABELLED, dtype=object)
     covered = np.zeros(len(frames), dtype=bool)
     for s, e, lab in zip(seg["start"].to_numpy(), seg["stop"].to_numpy(), seg["label"].astype(str), strict=True):
@@ -1089,6 +1090,11 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
     demos_meta = meta.get("demos") or {}
     rt = robot_type if robot_type is not None else (meta.get("robot_type") or _ROBOT_TYPES.get(fmt or ""))
 
+    # rows of each demo, found once (not a comparison over the table per demo)
+    no_rows = np.zeros(0, dtype=np.int64)
+    seg_of = seg_df.groupby(seg_df["demo"].astype(str), sort=False).indices if seg_df is not None else {}
+    frames_of = frames_tbl.groupby(frames_tbl["demo"].astype(str), sort=False).indices \
+        if frames_tbl is not None else {}
     with atomic_directory(out) as tmp:
         writer = _Writer(tmp, ver, rate, chunks_size, data_files_size_in_mb, video_files_size_in_mb,
                          video_plans, codec, gop, frames_base, table_base)
@@ -1101,12 +1107,13 @@ def export_lerobot(source: Any, output: str | os.PathLike[str], version: str, se
                 task_of_demo = str(dm.get("task") or DEFAULT_TASK)
                 seg_rows = None
                 if seg_df is not None:
-                    seg_rows = _segment_rows(seg_df, demo, ddf["frame"].to_numpy(), label_text, segments)
+                    seg_rows = _segment_rows(seg_df.iloc[seg_of.get(demo, no_rows)], demo, ddf["frame"].to_numpy(),
+                                             label_text, segments)
                 ep = build_episode(ddf, demo, state_cols, plan, rate, resample, task_of_demo, seg_rows,
                                    extra_cols, src_name, e)
                 fdemo = None
                 if frames_tbl is not None:
-                    fdemo = frames_tbl[frames_tbl["demo"] == demo].sort_values("t")
+                    fdemo = frames_tbl.iloc[frames_of.get(demo, no_rows)].sort_values("t")
                     if len(fdemo) == 0:
                         raise DataError(f"{frames}: no frames for demo {demo!r} (every episode needs its video)")
                 writer.add(e, ep, fdemo, ddf)

@@ -586,9 +586,11 @@ def tracking(a: pd.DataFrame, b: pd.DataFrame, calibration: Sequence[float] | No
     rows_out = []
     all_dt: list[NDArray[np.float64]] = []
     all_dr: list[NDArray[np.float64]] = []
+    rows_a = a.groupby("trial", sort=False).indices  # one pass, not a comparison per trial
+    rows_b = b.groupby("trial", sort=False).indices
     for trial in trials_a:
-        ga = a[a["trial"] == trial]
-        gb = b if single_b else b[b["trial"] == trial]
+        ga = a.iloc[rows_a[trial]]
+        gb = b if single_b else b.iloc[rows_b.get(trial, np.zeros(0, dtype=np.int64))]
         if len(gb) == 0:
             notes.append(f"trial {trial}: no samples in stream B; skipped")
             continue
