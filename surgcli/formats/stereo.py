@@ -58,17 +58,22 @@ def _kinematics_rows(video_dir: Path, trial: str, options: ReadOptions) -> tuple
         p = Path(table)
         if p.suffix == ".txt":
             return _count_lines(p), 30.0, str(p)
-        from surgcli.schema import read_table
+        from surgcli.schema import iter_chunks
 
-        t = read_table(p, kind="demonstrations")
-        df = t.df
-        sel = df[df["demo"] == trial]
-        if len(sel) == 0 and df["demo"].nunique() == 1:
-            sel = df
-        if len(sel) == 0:
+        n = total = 0
+        names: set[str] = set()
+        rate = None
+        for chunk in iter_chunks(p, kind="demonstrations", select=lambda c: False):  # demo, frame, t only
+            rate = chunk.meta.get("rate_hz")
+            demo = chunk.df["demo"].astype(str)
+            n += int((demo == trial).sum())
+            total += len(demo)
+            names.update(demo.unique())
+        if n == 0 and len(names) == 1:
+            n = total
+        if n == 0:
             return None, None, str(p)
-        rate = t.meta.get("rate_hz")
-        return len(sel), float(rate) if rate else None, str(p)
+        return n, float(rate) if rate else None, str(p)
     kin = video_dir.parent / "kinematics" / "AllGestures" / f"{trial}.txt"
     if kin.is_file():
         from surgcli.formats.jigsaws import RATE_HZ
