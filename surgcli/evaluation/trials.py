@@ -575,8 +575,8 @@ def tracking(a: pd.DataFrame, b: pd.DataFrame, calibration: Sequence[float] | No
     if "stamp_ns" in a.columns and "stamp_ns" in b.columns and a["stamp_ns"].notna().all() \
             and b["stamp_ns"].notna().all():
         clock = "stamp_ns"
-    trials_a = list(dict.fromkeys(a["trial"]))
-    trials_b = list(dict.fromkeys(b["trial"]))
+    trials_a = list(a["trial"].unique())  # in order of appearance
+    trials_b = list(b["trial"].unique())
     single_b = len(trials_b) == 1 and trials_b[0] not in trials_a
     if not single_b and not set(trials_a) & set(trials_b):
         raise DataError(f"tracking: the trials of A ({', '.join(map(str, trials_a[:5]))}) match none of B's "
@@ -586,22 +586,24 @@ def tracking(a: pd.DataFrame, b: pd.DataFrame, calibration: Sequence[float] | No
     rows_out = []
     all_dt: list[NDArray[np.float64]] = []
     all_dr: list[NDArray[np.float64]] = []
-    rows_a = a.groupby("trial", sort=False).indices  # one pass, not a comparison per trial
+    # numpy arrays and each trial's rows found once (not pandas selections per trial)
+    rows_a = a.groupby("trial", sort=False).indices
     rows_b = b.groupby("trial", sort=False).indices
+    scale = 1e9 if clock == "stamp_ns" else 1.0
+    t_a, t_b = a[clock].to_numpy(dtype=float) / scale, b[clock].to_numpy(dtype=float) / scale
+    p_a, p_b = a[["x", "y", "z"]].to_numpy(dtype=float), b[["x", "y", "z"]].to_numpy(dtype=float)
+    q_a, q_b = (a[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float), b[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float))
     for trial in trials_a:
-        ga = a.iloc[rows_a[trial]]
-        gb = b if single_b else b.iloc[rows_b.get(trial, np.zeros(0, dtype=np.int64))]
-        if len(gb) == 0:
+        ia = rows_a[trial]
+        ib = np.arange(len(b)) if single_b else rows_b.get(trial, np.zeros(0, dtype=np.int64))
+        if len(ib) == 0:
             notes.append(f"trial {trial}: no samples in stream B; skipped")
             continue
-        ta = ga[clock].to_numpy(dtype=float) / (1e9 if clock == "stamp_ns" else 1.0)
-        tb = gb[clock].to_numpy(dtype=float) / (1e9 if clock == "stamp_ns" else 1.0)
-        pa = ga[["x", "y", "z"]].to_numpy(dtype=float)
-        qa = ga[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float)
+        ta, tb = t_a[ia], t_b[ib]
+        pa, qa = p_a[ia], q_a[ia]
         if calibration is not None:
             pa, qa = transform_poses(calibration, pa, qa)
-        used, pb, qb = align_in_time(ta, tb, gb[["x", "y", "z"]].to_numpy(dtype=float),
-                                     gb[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float), max_gap)
+        used, pb, qb = align_in_time(ta, tb, p_b[ib], q_b[ib], max_gap)
         dropped = int((~used).sum())
         if dropped:
             notes.append(f"trial {trial}: {dropped} of {len(ta)} samples of A lie outside stream B or in its gaps; "
