@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +33,8 @@ from surgcli.errors import DataError, UsageError
 SCHEMA = "surgcli.action-library"
 SCHEMA_VERSION = 1
 META_KEY = SCHEMA.encode()
+ROW_GROUP_ACTIONS = 4096
+"""Actions per row group of a Parquet library (the writer holds one group's columns)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -256,7 +259,27 @@ def library_from_dict(d: Any, source: str = "<library>") -> Library:
 
 def dumps_json(lib: Library) -> str:
     """The JSON text of a library (deterministic; floats round-trip exactly)."""
-    return json.dumps(lib.to_dict(), indent=1, allow_nan=False) + "\n"
+    return "".join(iter_json(lib))
+
+
+def iter_json(lib: Library) -> Iterator[str]:
+    """:func:`dumps_json`'s text in pieces, an action at a time (memory holds one action's JSON).
+
+    The pieces join to ``json.dumps(lib.to_dict(), indent=1) + "\\n"`` exactly:
+    an action's object is dumped alone and indented two levels (JSON strings
+    hold no raw newline, so indenting line by line is safe).
+    """
+    head = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "dmp": lib.dmp, "meta": lib.meta}
+    if not lib.actions:
+        yield json.dumps({**head, "actions": []}, indent=1, allow_nan=False) + "\n"
+        return
+    text = json.dumps({**head, "actions": [0]}, indent=1, allow_nan=False)
+    before, after = text.rsplit("0", 1)  # the placeholder is the last "0" of the text
+    yield before
+    for k, a in enumerate(lib.actions):
+        body = json.dumps(a.to_dict(), indent=1, allow_nan=False).replace("\n", "\n  ")
+        yield ("" if k == 0 else ",\n  ") + body
+    yield after + "\n"
 
 
 # --- Parquet --------------------------------------------------------------------
@@ -393,15 +416,19 @@ def write_library(lib: Library, path: str | os.PathLike[str]) -> None:
             if isinstance(v, float) and not math.isfinite(v):
                 raise DataError(f"{path}: action {a.name!r}: fit.{k} is {v} (not representable in JSON)")
     if kind == "json":
-        text = dumps_json(lib)
-        with atomic_output(path, binary=False) as tmp:
-            tmp.write_text(text, encoding="utf-8")
+        with atomic_output(path, binary=False) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+            for piece in iter_json(lib):
+                fh.write(piece)
         return
     import pyarrow.parquet as pq
 
-    table = _to_arrow(lib)
-    with atomic_output(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+    # row groups of ROW_GROUP_ACTIONS actions: the Arrow columns of one group in memory, not of all
+    first = _to_arrow(Library(actions=lib.actions[:ROW_GROUP_ACTIONS], dmp=lib.dmp, meta=lib.meta))
+    with atomic_output(path) as tmp, pq.ParquetWriter(tmp, first.schema, compression="zstd") as w:
+        w.write_table(first, row_group_size=ROW_GROUP_ACTIONS)
+        for i in range(ROW_GROUP_ACTIONS, len(lib.actions), ROW_GROUP_ACTIONS):
+            part = Library(actions=lib.actions[i:i + ROW_GROUP_ACTIONS], dmp=lib.dmp, meta=lib.meta)
+            w.write_table(_to_arrow(part), row_group_size=ROW_GROUP_ACTIONS)
 
 
 def convert_library(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Library:

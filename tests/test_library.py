@@ -173,3 +173,26 @@ def test_property_round_trip_is_bit_exact(lib, tmp_path, n, wp, tau, name):
     assert j.read_bytes() == j2.read_bytes()
     _same(one, library.read_library(p))
     assert np.signbit(library.read_library(p).actions[0].goal_orientation[0])  # -0.0 survives
+
+
+def test_writers_stream_an_action_or_a_row_group_at_a_time(lib, tmp_path, monkeypatch):
+    # bounded memory: JSON is written an action at a time, Parquet a row group of actions at a
+    # time; the JSON text is exactly json.dumps of the whole document, and both read back
+    import copy
+
+    big = library.Library(actions=[], dmp=lib.dmp, meta=lib.meta)
+    for k in range(5):
+        for a in lib.actions:
+            b = copy.deepcopy(a)
+            b.name = f"{a.name}/{k}"
+            big.actions.append(b)
+    assert library.dumps_json(big) == json.dumps(big.to_dict(), indent=1) + "\n"
+    empty = library.Library(actions=[], dmp=lib.dmp, meta={})
+    assert library.dumps_json(empty) == json.dumps(empty.to_dict(), indent=1) + "\n"
+    library.write_library(big, tmp_path / "big.json")
+    assert (tmp_path / "big.json").read_text() == library.dumps_json(big)
+    monkeypatch.setattr(library, "ROW_GROUP_ACTIONS", 3)
+    library.write_library(big, tmp_path / "big.parquet")
+    assert pq.ParquetFile(tmp_path / "big.parquet").num_row_groups == 4  # 10 actions, 3 a group
+    _same(library.read_library(tmp_path / "big.parquet"), big)
+    _same(library.read_library(tmp_path / "big.json"), big)
