@@ -208,3 +208,15 @@ def test_damaged_partition_and_index_are_one_line_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(DataError, match="holds no Parquet files"):
         schema.read_table(tmp_path / "empty")
+
+
+def test_foreign_hive_dataset_streams_with_a_column_selection(tmp_path):
+    df, _ = demos_frame()
+    pq.write_to_dataset(pa.Table.from_pandas(df, preserve_index=False), tmp_path / "foreign",
+                        partition_cols=["demo"])
+    keep = [c for c in df.columns if c.endswith("_x")]
+    chunks = list(schema.iter_chunks(tmp_path / "foreign", demos_per_chunk=1, select=lambda c: c in keep))
+    assert len(chunks) == len(DEMOS)
+    got = pd.concat([c.df for c in chunks], ignore_index=True)
+    assert set(got.columns) == {"demo", "frame", "t", *keep}
+    assert len(got) == len(df) and sorted(set(got["demo"])) == sorted(d for d, _ in DEMOS)
