@@ -276,7 +276,7 @@ def memory_section(work: Path, base: Path, k: int) -> None:
         print(f"{'learn-dmp --arm psmr':<34} {n_demos:6d} {rows:8d} {mb:9.0f} {rs:9.0f} {rw:7.0f}  "
               f"{'yes' if same else 'NO'}")
     print("(streamed: the commands, a chunk of 64 demos at a time; whole: the table read into memory first. "
-          "'table MB' is rows x columns x 8 bytes. learn-dmp keeps the library it writes: ~3 kB an action)")
+          "'table MB' is rows x columns x 8 bytes. learn-dmp keeps the library it writes: ~5 kB an action)")
     big.unlink()
 
 

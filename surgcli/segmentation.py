@@ -752,11 +752,20 @@ def segment(demos_df: pd.DataFrame | Iterable[pd.DataFrame], method: str, arms: 
                 yield chunk.iloc[a:b]
 
     fails: list[Any] = failures if failures is not None else []
-    parts = [x for x in imap_items(functools.partial(segment_demo, method=method, arms=arms, per_arm=per_arm,
-                                                     gripper=gripper, params=p),
-                                   demos(), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
-                                   describe=_demo_of, on_progress=on_progress, failures=fails, total=total)
-             if len(x)]
+    # a small DataFrame per demo costs kilobytes of pandas overhead: gather them into blocks
+    parts: list[pd.DataFrame] = []
+    pending: list[pd.DataFrame] = []
+    for x in imap_items(functools.partial(segment_demo, method=method, arms=arms, per_arm=per_arm,
+                                          gripper=gripper, params=p),
+                        demos(), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
+                        describe=_demo_of, on_progress=on_progress, failures=fails, total=total):
+        if len(x):
+            pending.append(x)
+        if len(pending) >= 256:
+            parts.append(pd.concat(pending, ignore_index=True))
+            pending = []
+    if pending:
+        parts.append(pd.concat(pending, ignore_index=True))
     if not parts:
         cols = ["demo", "index", "label", "start", "stop", "t_start", "t_stop", "method"]
         empty = pd.DataFrame({c: pd.Series([], dtype=object if c in ("demo", "label", "method")
