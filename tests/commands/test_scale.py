@@ -232,6 +232,13 @@ def test_learn_dmp_streams_demo_chunks_and_the_library_does_not_depend_on_them(j
     write_library(whole, tmp_path / "whole.json")
     a = (tmp_path / "c1.json").read_bytes()
     assert a == (tmp_path / "c4.json").read_bytes() == (tmp_path / "whole.json").read_bytes()
+    # actions come in segment order, whatever order the demos stream in
+    segs = schema.read_table(jigsaws_segments)
+    rev = segs.df.iloc[::-1].reset_index(drop=True)
+    schema.write_table(rev, segs.meta, tmp_path / "rev.parquet")
+    lib = dmp.learn_dmp(jigsaws_jobs1, tmp_path / "rev.parquet", tmp_path / "rev.json", arm="psmr",
+                        demos_per_chunk=2)
+    assert lib.names() == [f"{d}/{i}" for d, i in zip(rev["demo"], rev["index"], strict=True)]
 
 
 def test_learn_dmp_reads_a_partitioned_dataset(runner, jigsaws_jobs1, jigsaws_segments, tmp_path):
