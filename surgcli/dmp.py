@@ -72,6 +72,10 @@ OVERLAP = 0.5
 """Value at which neighbouring basis functions cross."""
 N_BASIS = 50
 MIN_SAMPLES = 5
+BATCH_SEGMENTS = 128
+"""learn-dmp fits at most this many segments of one length as one batch."""
+PENDING_SAMPLES = 1_000_000
+"""learn-dmp keeps at most about this many segment samples (~72 B each) waiting for a full batch."""
 """Shortest segment that is fitted (finite differences need 4 samples)."""
 SIMILARITY_MIN_RATIO = 0.1
 """Below this |g - y0| / (largest distance of the demo from y0) a new goal is a translation."""
@@ -532,8 +536,9 @@ def rollout_batch(w_lin: FloatArray, w_rot: FloatArray, start_lin: FloatArray, g
     sub = max(1, int(math.ceil(g.alpha * h / 0.1 - 1e-9)))
     m_rot = k_steps * sub
     b_rot = _rollout_basis(2 * m_rot, n_basis, g.alpha_x, g.overlap)
-    f_lin = np.einsum("mn,snd->msd", b_rot[::2 * sub], w_lin)  # (K+1, S, D)
-    f_rot = np.einsum("mn,snd->mds", b_rot, w_rot)  # (2 K sub + 1, 3, S)
+    # forcing terms: one BLAS product per action (stacked matmul), the same bits whatever the batch
+    f_lin = np.ascontiguousarray(np.matmul(b_rot[::2 * sub], w_lin).transpose(1, 0, 2))  # (K+1, S, D)
+    f_rot = np.ascontiguousarray(np.matmul(b_rot, w_rot).transpose(1, 2, 0))  # (2 K sub + 1, 3, S)
 
     # position and gripper: exact first-order-hold discretisation
     phi, g0, g1 = _foh(h, g)
@@ -1065,11 +1070,32 @@ def fit_actions(demos: pd.DataFrame | Iterable[pd.DataFrame], segments: pd.DataF
     resampled = 0
 
     def batches() -> Iterator[_Batch]:
+        # Segments wait across chunks for others of their length: a batch is one Python loop of the
+        # reproduction rollout whatever its size, so many small per-chunk batches cost many times the
+        # time. A batch leaves at BATCH_SEGMENTS segments, the largest waiting one whenever more than
+        # PENDING_SAMPLES samples wait (memory), and the rest at the end. Which segments share a batch
+        # does not change their actions (see fit_batch).
         nonlocal resampled
+        waiting: dict[int, _Batch] = {}
+        samples = 0
         for chunk in chunks:
             found, k = _prepare(extractor.cut(chunk), n_basis)
             resampled += k
-            yield from found
+            for b in found:
+                n = len(b.segs[0].t)
+                w = waiting.setdefault(n, _Batch([], [], n_basis))
+                w.keys.extend(b.keys)
+                w.segs.extend(b.segs)
+                samples += n * len(b.segs)
+                if len(w.segs) >= BATCH_SEGMENTS:
+                    samples -= n * len(w.segs)
+                    yield waiting.pop(n)
+            while samples > PENDING_SAMPLES:
+                n = max(waiting, key=lambda m: m * len(waiting[m].segs))
+                samples -= n * len(waiting[n].segs)
+                yield waiting.pop(n)
+        for n in sorted(waiting):
+            yield waiting[n]
 
     got: list[tuple[int, ActionDescriptor]] = []
     fails: list[Any] = failures if failures is not None else []

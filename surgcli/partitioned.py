@@ -34,7 +34,7 @@ import contextlib
 import json
 import os
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import quote, unquote
@@ -652,23 +652,16 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
     rows : DataFrame
         Its rows, with the ``demo`` column, index from 0.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
 
-    p = Path(path)
-    if p.is_dir():
-        tables: Iterator[pa.Table] = _iter_parts(p, columns)
-    else:
-        if not p.is_file():
-            raise UsageError(f"{p}: no such file")
-        try:
-            pf = pq.ParquetFile(p)
-        except Exception as exc:
-            raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
-        cols = None if columns is None else list(dict.fromkeys(["demo", *columns]))
-        # record batches, not whole row groups: a row group of ROW_GROUP_ROWS rows of a wide table
-        # is ~100 MB decoded, a batch a tenth of it
-        tables = (pa.Table.from_batches([b]) for b in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols))
+    tables = iter_tables(path, columns)
+    for demo, table in iter_demo_tables(tables):
+        yield demo, table.to_pandas()
+
+
+def iter_demo_tables(tables: Iterable[pa.Table]) -> Iterator[tuple[str, pa.Table]]:
+    """Regroup consecutive Arrow tables (with a ``demo`` column) into one table per demo, in order."""
+    import pyarrow as pa
+
     carry: pa.Table | None = None
     carry_demo: str | None = None
     for t in tables:
@@ -678,10 +671,32 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
                 carry = pa.concat_tables([carry, piece])
                 continue
             if carry is not None:
-                yield str(carry_demo), carry.to_pandas()
+                yield str(carry_demo), carry
             carry, carry_demo = piece, d
     if carry is not None:
-        yield str(carry_demo), carry.to_pandas()
+        yield str(carry_demo), carry
+
+
+def iter_tables(path: str | os.PathLike[str], columns: Sequence[str] | None = None) -> Iterator[pa.Table]:
+    """The rows of a Parquet file (in batches of :data:`BATCH_ROWS`) or a dataset (by partition), as Arrow."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    p = Path(path)
+    if p.is_dir():
+        yield from _iter_parts(p, columns)
+        return
+    if not p.is_file():
+        raise UsageError(f"{p}: no such file")
+    try:
+        pf = pq.ParquetFile(p)
+    except Exception as exc:
+        raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+    cols = None if columns is None else list(dict.fromkeys(["demo", *columns]))
+    # record batches, not whole row groups: a row group of ROW_GROUP_ROWS rows of a wide table
+    # is ~100 MB decoded, a batch a tenth of it
+    for b in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
+        yield pa.Table.from_batches([b])
 
 
 def remove(path: str | os.PathLike[str]) -> None:

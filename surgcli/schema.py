@@ -547,7 +547,6 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     Table
         Rows of up to ``demos_per_chunk`` demos, with the table's metadata.
     """
-    import pandas as pd
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -579,16 +578,16 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     if meta.get("kind") != kind:
         raise DataError(f"{src}: expected a {kind} table, found {meta.get('kind')}")
     seen: set[str] = set()
-    buf: list[pd.DataFrame] = []
+    buf: list[pa.Table] = []
 
-    def flush() -> Table:
-        df = pd.concat(buf, ignore_index=True) if len(buf) > 1 else buf[0].reset_index(drop=True)
-        table = validate_arrow(pa.Table.from_pandas(df, preserve_index=False), kind, src)
+    def flush() -> Table:  # Arrow until the chunk is whole: one conversion to pandas a chunk
+        table = pa.concat_tables(buf, promote_options="permissive") if len(buf) > 1 else buf[0]
+        table = validate_arrow(table.replace_schema_metadata(None), kind, src)
         out = table.to_pandas()
         validate_frame(out, kind, src)
         return Table(df=out, meta=meta)
 
-    for demo, rows in partitioned.iter_demos(path, columns=columns):
+    for demo, rows in partitioned.iter_demo_tables(partitioned.iter_tables(path, columns)):
         if demo in seen:
             raise DataError(f"{src}: rows of a demo must be contiguous; demo {demo!r} appears in several runs")
         seen.add(demo)
