@@ -466,3 +466,27 @@ def test_object_frame_errors():
     # one object and no --target: every segment uses it
     one = two[two["object"] == "needle"]
     assert dmp.fit_actions(demos, segs, objects=one).actions[0].target_object == "needle"
+
+
+def test_streamed_chunks_and_batch_limits_give_the_same_library(monkeypatch):
+    # learn-dmp's stream: chunks of demos, segments waiting across chunks for a batch of their
+    # length, batches leaving when full or when too many samples wait; the library is the same
+    import pandas as pd
+
+    rng = np.random.default_rng(3)
+    demos, segs = [], []
+    for k in range(6):
+        parts = [smooth_segment(n=int(n), move=tuple(rng.normal(size=3) * 0.02)) for n in rng.choice([40, 60], 3)]
+        d, s = demos_table(parts, name=f"demo{k}")
+        demos.append(d)
+        segs.append(s)
+    whole_d, whole_s = pd.concat(demos, ignore_index=True), pd.concat(segs, ignore_index=True)
+    whole = dmp.fit_actions(whole_d, whole_s)
+    monkeypatch.setattr(dmp, "BATCH_SEGMENTS", 2)
+    monkeypatch.setattr(dmp, "PENDING_SAMPLES", 100)
+    streamed = dmp.fit_actions(iter(demos), whole_s)
+    assert streamed.names() == whole.names() and len(whole.actions) == 18
+    for a, b in zip(whole.actions, streamed.actions, strict=True):
+        np.testing.assert_array_equal(a.weights_position, b.weights_position)
+        np.testing.assert_array_equal(a.weights_orientation, b.weights_orientation)
+        assert a.fit == b.fit
