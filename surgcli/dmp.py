@@ -758,6 +758,7 @@ class _Extractor:
         self.skipped = 0
         self.count = 0
         self._objects_of: dict[tuple[str, str], Any] | None = None
+        self.planned: int | None = None
 
     def _object_rows(self, demo: str, obj: str) -> pd.DataFrame:
         """The objects table's rows of ``obj`` in ``demo`` (indexed once, not searched per segment)."""
@@ -803,6 +804,7 @@ class _Extractor:
         if not by_demo:
             raise DataError("segments: no segment to learn from (after --arm and --labels)")
         self.several = len(arms_used) > 1
+        self.planned = key  # actions to learn, short segments included
         return by_demo
 
     def cut(self, demos: pd.DataFrame) -> list[tuple[int, _Seg]]:
@@ -1028,7 +1030,7 @@ def fit_actions(demos: pd.DataFrame | Iterable[pd.DataFrame], segments: pd.DataF
         Segments with LABEL (``*`` = any) are expressed in the frame of OBJECT,
         posed at the segment's first sample.
     jobs, scheduler, keep_going, on_progress, failures : optional
-        Fit the batches of equal-length segments (of each chunk) in ``jobs``
+        ``on_progress(done, total)`` counts segments. Fit the batches of equal-length segments in ``jobs``
         processes or on a Dask scheduler (:func:`surgcli.parallel.imap_items`).
         A segment's action does not depend on what shares its batch, so the
         library is the same, bit for bit, with any ``jobs``, scheduler or
@@ -1100,8 +1102,10 @@ def fit_actions(demos: pd.DataFrame | Iterable[pd.DataFrame], segments: pd.DataF
     got: list[tuple[int, ActionDescriptor]] = []
     fails: list[Any] = failures if failures is not None else []
     for part in imap_items(_fit_batch, batches(), jobs=jobs, scheduler=scheduler, keep_going=keep_going,
-                           describe=_Batch.describe, on_progress=on_progress, failures=fails):
+                           describe=_Batch.describe, failures=fails):
         got.extend(part)
+        if on_progress is not None:  # in segments (known once the first chunk is read), not batches
+            on_progress(len(got) + extractor.skipped, extractor.planned)
     extractor.finish()
     if resampled:
         log.info(f"resampled {resampled} segment(s) with irregular time stamps onto a uniform grid")

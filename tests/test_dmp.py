@@ -484,8 +484,11 @@ def test_streamed_chunks_and_batch_limits_give_the_same_library(monkeypatch):
     whole = dmp.fit_actions(whole_d, whole_s)
     monkeypatch.setattr(dmp, "BATCH_SEGMENTS", 2)
     monkeypatch.setattr(dmp, "PENDING_SAMPLES", 100)
-    streamed = dmp.fit_actions(iter(demos), whole_s)
+    calls = []
+    streamed = dmp.fit_actions(iter(demos), whole_s, on_progress=lambda done, total: calls.append((done, total)))
     assert streamed.names() == whole.names() and len(whole.actions) == 18
+    # progress counts segments against the planned total, not batches
+    assert calls[-1] == (18, 18) and [d for d, _ in calls] == sorted(d for d, _ in calls) and len(calls) > 1
     for a, b in zip(whole.actions, streamed.actions, strict=True):
         np.testing.assert_array_equal(a.weights_position, b.weights_position)
         np.testing.assert_array_equal(a.weights_orientation, b.weights_orientation)
