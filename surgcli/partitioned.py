@@ -695,7 +695,14 @@ def iter_tables(path: str | os.PathLike[str], columns: Sequence[str] | None = No
     cols = None if columns is None else list(dict.fromkeys(["demo", *columns]))
     # record batches, not whole row groups: a row group of ROW_GROUP_ROWS rows of a wide table
     # is ~100 MB decoded, a batch a tenth of it
-    for b in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
+    batches = pf.iter_batches(batch_size=BATCH_ROWS, columns=cols)
+    while True:
+        try:
+            b = next(batches)
+        except StopIteration:
+            return
+        except (pa.ArrowException, OSError) as exc:  # a damaged page: a zstd or Thrift error
+            raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
         yield pa.Table.from_batches([b])
 
 

@@ -492,3 +492,25 @@ def test_every_table_reading_command_takes_a_dataset_folder_as_it_takes_the_file
         results[base] = r
     assert results[files] == results[dirs]
     assert results[dirs]["plot"] and len(results[dirs]["lib"]) > 0
+
+
+def test_a_damaged_page_mid_stream_is_one_line_naming_the_file(runner, sample_data, tmp_path):
+    # the streaming readers decode a file batch by batch: a page damaged in the middle must still
+    # give one line naming the file (not "internal error: OSError …"), exit 1, and no output
+    src = tmp_path / "demos.parquet"
+    run_ok(runner, ["ingest", sample_data / "jigsaws", "-o", src])
+    data = bytearray(src.read_bytes())
+    for i in range(len(data) // 4, len(data) // 2):
+        data[i] ^= 0x5A
+    src.write_bytes(bytes(data))
+    segs = sample_data / "score" / "segments.parquet"
+    for args, out in ((["segment", src, "--method", "motion"], "s.parquet"),
+                      (["learn-dmp", src, segs], "l.json"),
+                      (["export", src, "--format", "lerobot-v3.0"], "lr"),
+                      (["info", src], None)):
+        full = [str(a) for a in args] + (["-o", str(tmp_path / out)] if out else [])
+        r = runner.invoke(app, full)
+        lines = r.stderr.strip().splitlines()
+        assert r.exit_code == 1, (args, r.stderr)
+        assert len(lines) == 1 and lines[0].startswith(f"surg: error: {src}: not a readable Parquet file"), r.stderr
+        assert out is None or not (tmp_path / out).exists()
