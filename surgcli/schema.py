@@ -253,7 +253,7 @@ def validate_arrow(table: pa.Table, kind: str, source: object = "<table>") -> pa
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=table.schema.metadata))
 
 
-def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> None:
+def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>", first_row: int = 0) -> None:
     """Check the row-level rules of a table of ``kind`` (pandas form).
 
     demonstrations
@@ -266,7 +266,8 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
     Raises
     ------
     DataError
-        Naming the demo, row and column at fault.
+        Naming the demo, row and column at fault. Rows count from
+        ``first_row`` (a chunk's first row in its table).
     """
     import numpy as np
 
@@ -284,22 +285,23 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
         t = df["t"].to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(t))
         if bad.size:
-            raise DataError(f"{source}: row {bad[0]}: column 't' is {t[bad[0]]} (expected a finite time in s)")
+            raise DataError(f"{source}: row {first_row + bad[0]}: column 't' is {t[bad[0]]} "
+                            "(expected a finite time in s)")
         same = np.ones(len(t) - 1, dtype=bool)
         same[change - 1] = False
         dt = np.diff(t)
         bad = np.flatnonzero(same & (dt <= 0))
         if bad.size:
             r = bad[0] + 1
-            raise DataError(f"{source}: demo {demo[r]!r} row {r}: 't' is not strictly increasing "
+            raise DataError(f"{source}: demo {demo[r]!r} row {first_row + r}: 't' is not strictly increasing "
                             f"({t[r - 1]!r} then {t[r]!r})")
         fr = df["frame"].to_numpy()
         bad = np.flatnonzero(same & (np.diff(fr) <= 0))
         if bad.size:
             r = bad[0] + 1
-            raise DataError(f"{source}: demo {demo[r]!r} row {r}: 'frame' is not strictly increasing")
+            raise DataError(f"{source}: demo {demo[r]!r} row {first_row + r}: 'frame' is not strictly increasing")
         for arm in arms(df.columns):
-            _check_units(df, arm, source)
+            _check_units(df, arm, source, first_row)
             for sp in (False, True):
                 qc = pose_columns(arm, setpoint=sp)[3:]
                 if not all(c in df.columns for c in qc):
@@ -308,7 +310,7 @@ def validate_frame(df: pd.DataFrame, kind: str, source: object = "<table>") -> N
                 n = np.linalg.norm(q, axis=1)
                 bad = np.flatnonzero(np.isfinite(n) & (np.abs(n - 1.0) > 1e-3))
                 if bad.size:
-                    raise DataError(f"{source}: row {bad[0]}: quaternion {', '.join(qc)} has norm "
+                    raise DataError(f"{source}: row {first_row + bad[0]}: quaternion {', '.join(qc)} has norm "
                                     f"{n[bad[0]]:.6g} (expected a unit quaternion)")
     elif kind == "segments":
         start = df["start"].to_numpy()
@@ -336,7 +338,7 @@ MAX_POSITION_M = 10.0
 MAX_JAW_RAD = 2 * 3.141592653589793
 
 
-def _check_units(df: pd.DataFrame, arm: str, source: object) -> None:
+def _check_units(df: pd.DataFrame, arm: str, source: object, first_row: int = 0) -> None:
     """Refuse positions that are not metres and jaw angles that are not radians."""
     import numpy as np
 
@@ -349,7 +351,7 @@ def _check_units(df: pd.DataFrame, arm: str, source: object) -> None:
         v = np.abs(df[col].to_numpy(dtype=float))
         if v.size and np.nanmax(v, initial=0.0) > limit:
             r = int(np.nanargmax(v))
-            raise DataError(f"{source}: row {r}: column {col!r} is {df[col].iloc[r]:.6g}, expected {unit} "
+            raise DataError(f"{source}: row {first_row + r}: column {col!r} is {df[col].iloc[r]:.6g}, expected {unit} "
                             f"(|value| <= {limit:g}); the source looks like it is in {guess}")
 
 
@@ -580,11 +582,15 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
     seen: set[str] = set()
     buf: list[pa.Table] = []
 
+    offset = 0  # the chunk's first row in the table: errors name rows of the table
+
     def flush() -> Table:  # Arrow until the chunk is whole: one conversion to pandas a chunk
+        nonlocal offset
         table = pa.concat_tables(buf, promote_options="permissive") if len(buf) > 1 else buf[0]
         table = validate_arrow(table.replace_schema_metadata(None), kind, src)
         out = table.to_pandas()
-        validate_frame(out, kind, src)
+        validate_frame(out, kind, src, first_row=offset)
+        offset += len(out)
         return Table(df=out, meta=meta)
 
     for demo, rows in partitioned.iter_demo_tables(partitioned.iter_tables(path, columns)):

@@ -172,3 +172,24 @@ def test_wrong_units_refused(tmp_path, column, value, guess):
     with pytest.raises(DataError, match=rf"row 2: column '{column}' is {value:g}, expected .*{guess}"):
         write_table(df, new_metadata("demonstrations"), tmp_path / "mm.parquet")
     assert not (tmp_path / "mm.parquet").exists()
+
+
+@pytest.mark.parametrize("column, value, message", [
+    ("t", np.nan, "row 13: column 't' is nan"),
+    ("psm1_qw", 2.0, "row 13: quaternion psm1_qx, psm1_qy, psm1_qz, psm1_qw has norm 2"),
+    ("psm1_x", 40.0, "row 13: column 'psm1_x' is 40, expected m"),
+])
+def test_streamed_chunks_name_the_row_of_the_table_not_of_the_chunk(tmp_path, column, value, message):
+    # iter_chunks checks each chunk as read_table checks the table; a bad value in a later chunk
+    # is reported at its row in the table, as read_table reports it
+    from surgcli.schema import iter_chunks
+
+    df = pd.concat([demos_df().assign(demo=d) for d in "abcd"], ignore_index=True)
+    df.loc[13, column] = value  # the 4th row of demo 'c'
+    path = tmp_path / "d.parquet"
+    _write_raw(df, path, new_metadata("demonstrations"))
+    with pytest.raises(DataError, match=message) as whole:
+        read_table(path)
+    with pytest.raises(DataError, match=message) as streamed:
+        list(iter_chunks(path, demos_per_chunk=1))
+    assert str(whole.value) == str(streamed.value)
