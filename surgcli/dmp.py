@@ -941,21 +941,14 @@ class _Batch:
         return f"segments of {len(self.segs[0].t)} samples ({self.segs[0].name} …)"
 
 
-def _prepare(found: list[tuple[int, _Seg]], n_basis: int) -> tuple[list[_Batch], int]:
-    """Resample, move into target frames and batch by length; returns the batches and how many were resampled."""
+def _prepare(sg: _Seg) -> tuple[_Seg, bool]:
+    """The segment as fitted (uniform samples, in its target's frame), and whether it was resampled."""
     from dataclasses import replace
 
-    resampled = 0
-    by_len: dict[int, _Batch] = {}
-    for key, sg in found:
-        pos, quat, jaw, changed = _uniform(sg.t, sg.pos, sg.quat, sg.jaw)
-        resampled += changed
-        if sg.target is not None:
-            pos, quat = _to_local(sg.frame_pose, pos, quat)
-        b = by_len.setdefault(len(pos), _Batch([], [], n_basis))
-        b.keys.append(key)
-        b.segs.append(replace(sg, pos=pos, quat=quat, jaw=jaw))
-    return list(by_len.values()), resampled
+    pos, quat, jaw, changed = _uniform(sg.t, sg.pos, sg.quat, sg.jaw)
+    if sg.target is not None:
+        pos, quat = _to_local(sg.frame_pose, pos, quat)
+    return replace(sg, pos=pos, quat=quat, jaw=jaw), changed
 
 
 def _fit_batch(batch: _Batch) -> list[tuple[int, ActionDescriptor]]:
@@ -1081,14 +1074,14 @@ def fit_actions(demos: pd.DataFrame | Iterable[pd.DataFrame], segments: pd.DataF
         waiting: dict[int, _Batch] = {}
         samples = 0
         for chunk in chunks:
-            found, k = _prepare(extractor.cut(chunk), n_basis)
-            resampled += k
-            for b in found:
-                n = len(b.segs[0].t)
+            for key, found in extractor.cut(chunk):
+                sg, changed = _prepare(found)
+                resampled += changed
+                n = len(sg.t)
                 w = waiting.setdefault(n, _Batch([], [], n_basis))
-                w.keys.extend(b.keys)
-                w.segs.extend(b.segs)
-                samples += n * len(b.segs)
+                w.keys.append(key)
+                w.segs.append(sg)
+                samples += n
                 if len(w.segs) >= BATCH_SEGMENTS:
                     samples -= n * len(w.segs)
                     yield waiting.pop(n)
