@@ -50,3 +50,8 @@ def where(path: object, line: int | None = None, column: object | None = None,
     if column is not None:
         s += f": column {column}"
     return s
+
+
+def unreadable_parquet(path: object, exc: BaseException) -> DataError:
+    """``PATH: not a readable Parquet file (first line of pyarrow's message)``, to raise ``from None``."""
+    return DataError(f"{path}: not a readable Parquet file ({str(exc).splitlines()[0]})")

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from surgcli.errors import DataError, UsageError
+from surgcli.errors import DataError, UsageError, unreadable_parquet
 
 SCHEMA = "surgcli.action-library"
 SCHEMA_VERSION = 1
@@ -394,7 +394,7 @@ def read_library(path: str | os.PathLike[str]) -> Library:
             # Python can abort the interpreter at exit ("terminate called without an active exception")
             table = pq.read_table(pa.BufferReader(data))
         except (pa.ArrowInvalid, OSError) as exc:
-            raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+            raise unreadable_parquet(src, exc) from None
         return _from_arrow(table, src)
     try:
         d = json.loads(data.decode("utf-8"))

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import quote, unquote
 
-from surgcli.errors import DataError, UsageError
+from surgcli.errors import DataError, UsageError, unreadable_parquet
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -561,7 +561,7 @@ def _iter_parts(path: Path, columns: Sequence[str] | None = None) -> Iterator[pa
         try:
             t = pq.ParquetFile(f).read(columns=cols)
         except Exception as exc:  # pyarrow raises several types for a damaged file
-            raise DataError(f"{f}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+            raise unreadable_parquet(f, exc) from None
         if per_demo:
             t = _with_demo(t, p["demos"][0])
         yield conform(t.replace_schema_metadata(None), schema)
@@ -582,7 +582,7 @@ def _iter_foreign(path: Path, columns: Sequence[str] | None) -> Iterator[pa.Tabl
         try:
             t = pq.ParquetFile(f).read(columns=list(columns) if columns is not None else None)
         except Exception as exc:
-            raise DataError(f"{f}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+            raise unreadable_parquet(f, exc) from None
         t = t.replace_schema_metadata(None)
         if "demo" not in t.column_names and "demo" in keys:
             t = _with_demo(t, keys["demo"])
@@ -652,9 +652,7 @@ def iter_demos(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
     rows : DataFrame
         Its rows, with the ``demo`` column, index from 0.
     """
-
-    tables = iter_tables(path, columns)
-    for demo, table in iter_demo_tables(tables):
+    for demo, table in iter_demo_tables(iter_tables(path, columns)):
         yield demo, table.to_pandas()
 
 
@@ -691,7 +689,7 @@ def iter_tables(path: str | os.PathLike[str], columns: Sequence[str] | None = No
     try:
         pf = pq.ParquetFile(p)
     except Exception as exc:
-        raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+        raise unreadable_parquet(p, exc) from None
     cols = None if columns is None else list(dict.fromkeys(["demo", *columns]))
     # record batches, not whole row groups: a row group of ROW_GROUP_ROWS rows of a wide table
     # is ~100 MB decoded, a batch a tenth of it
@@ -702,7 +700,7 @@ def iter_tables(path: str | os.PathLike[str], columns: Sequence[str] | None = No
         except StopIteration:
             return
         except (pa.ArrowException, OSError) as exc:  # a damaged page: a zstd or Thrift error
-            raise DataError(f"{p}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+            raise unreadable_parquet(p, exc) from None
         yield pa.Table.from_batches([b])
 
 

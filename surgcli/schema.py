@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from surgcli.errors import DataError, UsageError
+from surgcli.errors import DataError, UsageError, unreadable_parquet
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -446,7 +446,7 @@ def read_arrow(path: str | os.PathLike[str]) -> tuple[pa.Table, dict[str, Any]]:
     try:
         table = pq.read_table(source)
     except (pa.ArrowInvalid, OSError) as exc:
-        raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+        raise unreadable_parquet(src, exc) from None
     raw = (table.schema.metadata or {}).get(META_KEY)
     if raw is None:
         meta: dict[str, Any] = {}
@@ -550,7 +550,6 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
         Rows of up to ``demos_per_chunk`` demos, with the table's metadata.
     """
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     from surgcli import partitioned
     from surgcli.io import is_stdio
@@ -569,10 +568,11 @@ def iter_chunks(path: str | os.PathLike[str], kind: str = "demonstrations",
         raise UsageError(f"{src}: no such file")
     try:
         meta = partitioned.read_meta(path)
-        names = pq.read_schema(path).names if not os.path.isdir(path) else None
-        columns = keep(partitioned.column_names(path)) if select is not None else None
+        all_names = partitioned.column_names(path)  # one footer or index read for both uses
+        names = all_names if not os.path.isdir(path) else None
+        columns = keep(all_names) if select is not None else None
     except (pa.ArrowInvalid, OSError) as exc:
-        raise DataError(f"{src}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+        raise unreadable_parquet(src, exc) from None
     if not meta:
         guessed = guess_kind(names or [])
         meta = new_metadata(guessed or kind)
