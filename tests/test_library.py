@@ -49,14 +49,21 @@ def _same(a: library.Library, b: library.Library) -> None:
             assert getattr(x, f) == getattr(y, f), f
 
 
-def test_json_parquet_json_is_identical(lib, tmp_path):
+def _json_parquet_json(lib: library.Library, tmp_path) -> library.Library:
+    """Write ``lib`` as JSON, convert it to Parquet and back: the JSON is byte-identical; the Parquet read."""
     j1, p, j2 = tmp_path / "a.json", tmp_path / "b.parquet", tmp_path / "c.json"
     library.write_library(lib, j1)
     library.convert_library(j1, p)
     library.convert_library(p, j2)
     assert j1.read_bytes() == j2.read_bytes()
-    _same(lib, library.read_library(p))
-    _same(lib, library.read_library(j2))
+    back = library.read_library(p)
+    _same(lib, back)
+    return back
+
+
+def test_json_parquet_json_is_identical(lib, tmp_path):
+    _json_parquet_json(lib, tmp_path)
+    _same(lib, library.read_library(tmp_path / "c.json"))
 
 
 def test_json_layout(lib, tmp_path):
@@ -166,13 +173,8 @@ def test_property_round_trip_is_bit_exact(lib, tmp_path, n, wp, tau, name):
         weights_gripper=wp.draw(arrays(np.float64, (n, 1), elements=finite)),
         source={"demo": "d", "start": 0, "stop": 10, "samples": 10}, fit={"position_p95_m": wp.draw(finite)})
     one = library.Library(actions=[a], dmp=lib.dmp)
-    j, p, j2 = tmp_path / "p.json", tmp_path / "p.parquet", tmp_path / "p2.json"
-    library.write_library(one, j)
-    library.convert_library(j, p)
-    library.convert_library(p, j2)
-    assert j.read_bytes() == j2.read_bytes()
-    _same(one, library.read_library(p))
-    assert np.signbit(library.read_library(p).actions[0].goal_orientation[0])  # -0.0 survives
+    back = _json_parquet_json(one, tmp_path)
+    assert np.signbit(back.actions[0].goal_orientation[0])  # -0.0 survives
 
 
 def test_writers_stream_an_action_or_a_row_group_at_a_time(lib, tmp_path, monkeypatch):
