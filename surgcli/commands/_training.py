@@ -31,6 +31,11 @@ def seed_option() -> Any:
     return typer.Option("--seed", metavar="N", help="Random seed [0].")
 
 
+def refit_option() -> Any:
+    return typer.Option("--refit/--no-refit", help="After early stopping, train again from the start on all the "
+                        "training demos (validation user included) for the best epoch's number of epochs [refit].")
+
+
 def train_params(**given: Any) -> Any:
     """TrainParams from the options that were given (None: the default)."""
     from surgcli.segmentation.learn import TrainParams

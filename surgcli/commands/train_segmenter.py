@@ -14,6 +14,7 @@ from surgcli.commands._training import (
     epoch_progress,
     features_option,
     rate_hz_option,
+    refit_option,
     seed_option,
     train_params,
 )
@@ -41,13 +42,14 @@ def train_segmenter_cli(
     rate_hz: Annotated[float | None, rate_hz_option()] = None,
     channels: Annotated[int | None, channels_option()] = None,
     seed: Annotated[int | None, seed_option()] = None,
+    refit: Annotated[bool, refit_option()] = True,
 ) -> None:
     """Learn gestures from labelled demonstrations; early stopping on a validation user of the training set."""
     from surgcli.segmentation.files import train_segmenter_file
 
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed)
+                          seed=seed, refit=refit)
     with epoch_progress("train", params.epochs) as on_epoch:
         model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
                                      corrections=corrections, params=params, on_epoch=on_epoch)

@@ -72,6 +72,10 @@ class TrainParams:
         ``constant`` or ``cosine`` (the rate decays from ``lr`` to 0 over ``epochs``).
     dual : bool
         MS-TCN++'s dual dilated layers in the first stage.
+    refit : bool
+        After early stopping, train again from the start on all the given
+        demos (the validation demos too) for the best epoch's number of epochs,
+        and keep those weights (early stopping picks the length of training).
     """
 
     features: str = "psm"
@@ -92,6 +96,7 @@ class TrainParams:
     threads: int = 1
     schedule: str = "constant"
     dual: bool = False
+    refit: bool = True
 
     def __post_init__(self) -> None:
         if self.features not in feat.FEATURE_SETS:
@@ -244,7 +249,12 @@ def score_predictions(model: SegmenterModel, data: Mapping[str, LabelledDemo]
 def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = None,
                 validation: Sequence[str] = (), on_epoch: Callable[[int, float, float | None], None] | None = None,
                 extra: Mapping[str, Any] | None = None) -> SegmenterModel:
-    """Train a segmenter on ``data`` minus ``validation`` (which steers early stopping).
+    """Train a segmenter on ``data`` minus ``validation`` (which steers early stopping), then refit.
+
+    With ``params.refit`` (the default) and validation demos, the best epoch of
+    that run is how long a second run trains, from the same seed, on all of
+    ``data``; its weights are the model's. Normalisation and classes then come
+    from all of ``data``.
 
     Parameters
     ----------
@@ -268,41 +278,62 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
     if not train_names:
         raise DataError("training set: no demo with labelled frames (gesture column or segments)")
     t0 = time.monotonic()
-    classes = class_order([v for d in train_names for v in data[d].labels if v is not None])
-    arms = feat.FEATURE_SETS[p.features]
-    x_all = np.concatenate([data[d].x for d in train_names]).astype(np.float64)
-    mean, std = x_all.mean(axis=0), x_all.std(axis=0)
-    std = np.where(std > 1e-9, std, 1.0)
-    rates = sorted({round(data[d].rate_hz, 6) for d in train_names})
-    header: dict[str, Any] = {
-        "format": FORMAT, "version": FORMAT_VERSION, "arch": p.arch_dict(),
-        "features": {"set": p.features, "arms": list(arms), "names": feat.feature_names(arms)},
-        "normalisation": {"mean": [float(v) for v in mean], "std": [float(v) for v in std]},
-        "classes": classes, "rate_hz": float(p.rate_hz), "input_rate_hz": float(rates[len(rates) // 2]),
-    }
-    model = SegmenterModel(header=header, weights={})
-    seqs = []
-    for d in train_names:
-        s = model.stride(data[d].rate_hz)
-        seqs.append((feat.pool(model.normalise(data[d].x), s), feat.pool_labels(_codes(data[d].labels, classes), s)))
+    refit = p.refit and bool(val)
+    final_names = sorted(data) if refit else train_names
+    header = first = _header(p, data, train_names)
     val_data = {d: data[d] for d in val}
 
     def validate(w: dict[str, np.ndarray]) -> float:
-        m = SegmenterModel(header=header, weights=w)
+        m = SegmenterModel(header=first, weights=w)
         res = score_predictions(m, val_data)
         return float(np.mean([[r[1][k] for k in VAL_METRICS] for r in res]))
 
-    weights, history = tr.fit(seqs, header["arch"], len(classes), epochs=p.epochs, lr=p.lr, smooth=p.smooth,
-                              seed=p.seed, batch=p.batch, validate=validate if val_data else None,
-                              every=p.every, patience=p.patience, on_epoch=on_epoch, threads=p.threads,
-                              schedule=p.schedule)
+    fit = {"arch": first["arch"], "lr": p.lr, "smooth": p.smooth, "seed": p.seed, "batch": p.batch,
+           "threads": p.threads, "schedule": p.schedule}
+    weights, history = tr.fit(_sequences(data, train_names, first), n_classes=len(first["classes"]),
+                              epochs=p.epochs, validate=validate if val_data else None, every=p.every,
+                              patience=p.patience, on_epoch=on_epoch, **fit)
     best = next((h for h in history if "best_epoch" in h), None)
+    best_epoch = best["best_epoch"] if best else p.epochs
+    if refit:  # the validation demos join; normalisation and classes of all the demos
+        header = _header(p, data, final_names)
+        weights, _ = tr.fit(_sequences(data, final_names, header), n_classes=len(header["classes"]),
+                            epochs=best_epoch, validate=None, on_epoch=on_epoch, **fit)
     header["training"] = {
-        "demos": train_names, "validation_demos": val, "data_sha256": data_hash({d: data[d] for d in train_names}),
+        "demos": final_names, "validation_demos": val, "refit": refit,
+        "data_sha256": data_hash({d: data[d] for d in final_names}),
         "seed": p.seed, "epochs": p.epochs, "epochs_run": max(h.get("epoch", 0) for h in history),
-        "best_epoch": best["best_epoch"] if best else p.epochs,
+        "best_epoch": best_epoch,
         "validation_score": best["best_val"] if best else None,
         "params": {k: getattr(p, k) for k in TrainParams.__dataclass_fields__},
         "seconds": round(time.monotonic() - t0, 1), **(extra or {}),
     }
     return SegmenterModel(header=header, weights=weights)
+
+
+def _sequences(data: Mapping[str, LabelledDemo], names: Sequence[str], header: dict[str, Any]
+               ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Normalised features pooled to the model's rate, and class codes, of the demos ``names``."""
+    model = SegmenterModel(header=header, weights={})
+    out = []
+    for d in names:
+        s = model.stride(data[d].rate_hz)
+        out.append((feat.pool(model.normalise(data[d].x), s),
+                    feat.pool_labels(_codes(data[d].labels, header["classes"]), s)))
+    return out
+
+
+def _header(p: TrainParams, data: Mapping[str, LabelledDemo], names: Sequence[str]) -> dict[str, Any]:
+    """The model header before training: architecture, features, the normalisation and classes of ``names``."""
+    classes = class_order([v for d in names for v in data[d].labels if v is not None])
+    arms = feat.FEATURE_SETS[p.features]
+    x_all = np.concatenate([data[d].x for d in names]).astype(np.float64)
+    mean, std = x_all.mean(axis=0), x_all.std(axis=0)
+    std = np.where(std > 1e-9, std, 1.0)
+    rates = sorted({round(data[d].rate_hz, 6) for d in names})
+    return {
+        "format": FORMAT, "version": FORMAT_VERSION, "arch": p.arch_dict(),
+        "features": {"set": p.features, "arms": list(arms), "names": feat.feature_names(arms)},
+        "normalisation": {"mean": [float(v) for v in mean], "std": [float(v) for v in std]},
+        "classes": classes, "rate_hz": float(p.rate_hz), "input_rate_hz": float(rates[len(rates) // 2]),
+    }

@@ -38,9 +38,24 @@ def test_tiny_model_learns_a_gesture_it_can_see_and_is_deterministic(data):
         np.testing.assert_array_equal(m1.weights[k], m2.weights[k])
     assert m1.header["training"]["data_sha256"] == m2.header["training"]["data_sha256"]
     assert set(m1.header["training"]["validation_demos"]) == set(val)
-    assert not set(val) & set(m1.header["training"]["demos"])
+    assert m1.header["training"]["refit"] and set(m1.header["training"]["demos"]) == set(train)
     scores = [s["accuracy"] for _, s, _, _ in score_predictions(m1, test)]
     assert np.mean(scores) > 90
+
+
+def test_refit_is_a_run_on_all_training_demos_as_long_as_the_best_epoch(data):
+    train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
+    val = choose_validation(sorted(train), None, seed=0)
+    held = train_model(train, TrainParams(**{**TINY.__dict__, "refit": False}), validation=val)
+    best = held.header["training"]["best_epoch"]
+    assert not set(val) & set(held.header["training"]["demos"]) and not held.header["training"]["refit"]
+    refit = train_model(train, TINY, validation=val)
+    assert refit.header["training"]["best_epoch"] == best
+    assert refit.header["training"]["validation_score"] == held.header["training"]["validation_score"]
+    direct = train_model(train, TrainParams(**{**TINY.__dict__, "epochs": best}))  # no validation: all epochs
+    assert refit.header["normalisation"] == direct.header["normalisation"]
+    for k in direct.weights:
+        np.testing.assert_array_equal(refit.weights[k], direct.weights[k])
 
 
 def test_normalisation_comes_from_the_training_demos_only(data):
