@@ -4,7 +4,8 @@
         [--scores Suturing=report.json ...]
 
 Needs ``surgcli[learn]``. Each model is trained with the default TrainParams on every labelled trial
-of its task (early stopping on one user's trials), and carries a model card: training data, terms of
+of its task (early stopping on one user's trials picks the number of epochs; the refit then trains on
+every trial, that user's too, for that many epochs), and carries a model card: training data, terms of
 use, protocol and, with ``--scores``, the LOUO cross-validated scores of a ``surg crossval`` report.
 ``--card-only`` rewrites the cards of existing models (from ``--scores``) without training.
 """
@@ -37,7 +38,8 @@ def card(task: str, report: Path | None) -> dict:
     c = {"data": f"JIGSAWS {task}: kinematics and transcriptions of the trials in jigsaws-full (subjects B-I "
                  "except F, withheld; release transcriptions, no corrections)",
          "terms": TERMS, "cite": CITE,
-         "protocol": "trained on all labelled trials (early stopping on one user's trials); scores from "
+         "protocol": "trained on all labelled trials (early stopping on one user's trials picks the number of "
+                     "epochs, then a refit on every trial for that many); scores from "
                      "leave-one-user-out cross-validation over the users present, kinematics only, "
                      "each trial cropped to its labelled range"}
     if report is not None:

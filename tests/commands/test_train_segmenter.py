@@ -109,7 +109,15 @@ def test_train_fold_then_crossval_through_the_cli(runner, demos, tmp_path):
                             *TINY])
     assert r.exit_code == 0, r.stderr
     m = M.load(out)
-    assert not any(d.startswith("Task_A") for d in m.header["training"]["demos"])  # fold 1 leaves A out
+    tr = m.header["training"]
+    assert not any(d.startswith("Task_A") for d in tr["demos"])  # fold 1 leaves A out
+    assert tr["refit"] and set(tr["validation_demos"]) <= set(tr["demos"])  # the refit trains on them too
+    held = tmp_path / "held.npz"
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(held), "--splits", str(splits), "--fold", "1",
+                            "--no-refit", *TINY])
+    assert r.exit_code == 0, r.stderr
+    tr = M.load(held).header["training"]
+    assert not tr["refit"] and tr["validation_demos"] and not set(tr["validation_demos"]) & set(tr["demos"])
     rep = tmp_path / "r.json"
     r = runner.invoke(app, ["crossval", str(demos), "--splits", str(splits), "-o", str(rep), "--fold", "1", *TINY])
     assert r.exit_code == 0, r.stderr
