@@ -216,7 +216,8 @@ def card_text(header: dict[str, Any]) -> str:
     out.write(f"  classes: {', '.join(header['classes'])}\n")
     if tr:
         out.write(f"  trained on: {len(tr.get('demos', []))} demos, data sha256 {str(tr.get('data_sha256'))[:16]}…, "
-                  f"seed {tr.get('seed')}, best epoch {tr.get('best_epoch')} of {tr.get('epochs')}, "
+                  f"seed {tr.get('seed')}, best epoch {tr.get('best_epoch')} of {tr.get('epochs')}"
+                  f"{' (then a refit on all of them)' if tr.get('refit') else ''}, "
                   f"labels {tr.get('labels')}, corrections {tr.get('corrections') or 'none'}\n")
     for key in ("data", "terms", "cite", "protocol"):
         if key in card:
