@@ -31,6 +31,11 @@ def seed_option() -> Any:
     return typer.Option("--seed", metavar="N", help="Random seed [0].")
 
 
+def class_weight_option() -> Any:
+    return typer.Option("--class-weight", metavar="P", help="Class weights (N / (C n_c))^P in the loss, so rarer "
+                        "gestures weigh more; 0: plain cross entropy [0.5].")
+
+
 def refit_option() -> Any:
     return typer.Option("--refit/--no-refit", help="After early stopping, train again from the start on all the "
                         "training demos (validation user included) for the best epoch's number of epochs [refit].")

@@ -11,6 +11,7 @@ from surgcli.commands._common import check_outputs, fail, handle_errors
 from surgcli.commands._training import (
     arch_option,
     channels_option,
+    class_weight_option,
     epoch_progress,
     features_option,
     rate_hz_option,
@@ -39,6 +40,7 @@ def crossval_cli(
     rate_hz: Annotated[float | None, rate_hz_option()] = None,
     channels: Annotated[int | None, channels_option()] = None,
     seed: Annotated[int | None, seed_option()] = None,
+    class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
 ) -> None:
     """Cross-validate: accuracy, edit, F1@10/25/50 per fold and mean ± sd, per-trial averaged and pooled."""
@@ -50,7 +52,7 @@ def crossval_cli(
         if not DOMAINS["fold"].contains(k):
             raise fail(f"--fold: expected {DOMAINS['fold'].describe()}, got {k}", 2)
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, refit=refit)
+                          seed=seed, class_weight=class_weight, refit=refit)
     def on_fold(k: int, f: dict) -> None:
         s = f["scores"]["per_trial"]
         sys.stderr.write(f"surg: fold {k} ({f['group']}): " + ", ".join(f"{m} {s[m]:.1f}" for m in s)

@@ -11,6 +11,7 @@ from surgcli.commands._common import check_outputs, handle_errors
 from surgcli.commands._training import (
     arch_option,
     channels_option,
+    class_weight_option,
     epoch_progress,
     features_option,
     rate_hz_option,
@@ -42,6 +43,7 @@ def train_segmenter_cli(
     rate_hz: Annotated[float | None, rate_hz_option()] = None,
     channels: Annotated[int | None, channels_option()] = None,
     seed: Annotated[int | None, seed_option()] = None,
+    class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
 ) -> None:
     """Learn gestures from labelled demonstrations; early stopping on a validation user of the training set."""
@@ -49,7 +51,7 @@ def train_segmenter_cli(
 
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, refit=refit)
+                          seed=seed, class_weight=class_weight, refit=refit)
     with epoch_progress("train", params.epochs) as on_epoch:
         model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
                                      corrections=corrections, params=params, on_epoch=on_epoch)

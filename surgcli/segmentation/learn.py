@@ -72,6 +72,10 @@ class TrainParams:
         ``constant`` or ``cosine`` (the rate decays from ``lr`` to 0 over ``epochs``).
     dual : bool
         MS-TCN++'s dual dilated layers in the first stage.
+    class_weight : float
+        Exponent ``p`` of the loss's class weights ``(N / (C n_c))^p`` (``n_c`` the
+        training steps of class ``c``): rarer gestures weigh more; 0 is plain
+        cross entropy.
     refit : bool
         After early stopping, train again from the start on all the given
         demos (the validation demos too) for the best epoch's number of epochs,
@@ -96,6 +100,7 @@ class TrainParams:
     threads: int = 1
     schedule: str = "constant"
     dual: bool = False
+    class_weight: float = 0.5
     refit: bool = True
 
     def __post_init__(self) -> None:
@@ -112,6 +117,9 @@ class TrainParams:
                 raise UsageError(f"{name}: expected > 0, got {getattr(self, name)}", param=name)
         if self.schedule not in ("constant", "cosine"):
             raise UsageError(f"schedule: expected constant or cosine, got {self.schedule!r}", param="schedule")
+        if not 0 <= self.class_weight <= 2:
+            raise UsageError(f"class_weight: expected a value in [0, 2], got {self.class_weight}",
+                             param="class_weight")
         if not 0 <= self.dropout < 1:
             raise UsageError(f"dropout: expected a value in [0, 1), got {self.dropout}", param="dropout")
 
@@ -289,7 +297,7 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
         return float(np.mean([[r[1][k] for k in VAL_METRICS] for r in res]))
 
     fit = {"arch": first["arch"], "lr": p.lr, "smooth": p.smooth, "seed": p.seed, "batch": p.batch,
-           "threads": p.threads, "schedule": p.schedule}
+           "threads": p.threads, "schedule": p.schedule, "class_weight": p.class_weight}
     weights, history = tr.fit(_sequences(data, train_names, first), n_classes=len(first["classes"]),
                               epochs=p.epochs, validate=validate if val_data else None, every=p.every,
                               patience=p.patience, on_epoch=on_epoch, **fit)

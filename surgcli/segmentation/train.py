@@ -125,12 +125,29 @@ def weights_of(module: Any) -> dict[str, np.ndarray]:
     return {k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()}
 
 
-def _loss(torch: Any, outs: Sequence[Any], y: Any, smooth: float) -> Any:
+def class_weights(labels: Sequence[np.ndarray], n_classes: int, power: float) -> np.ndarray:
+    """Cross-entropy weights ``(N / (C n_c))^power`` of the ``C`` classes, scaled to a mean of 1.
+
+    ``n_c`` is the number of labelled steps of class ``c`` in ``labels`` (codes, -1
+    unlabelled) plus one, so a class without a step gets a finite weight; ``N`` is
+    their sum. ``power`` 0.5 weighs a class 4 times rarer twice as much.
+
+    Returns
+    -------
+    ndarray, shape (n_classes,)
+    """
+    y = np.concatenate([np.asarray(v) for v in labels]) if labels else np.zeros(0, np.int64)
+    counts = np.bincount(y[y >= 0], minlength=n_classes)[:n_classes].astype(np.float64) + 1.0
+    w = (counts.sum() / (n_classes * counts)) ** power
+    return w / w.mean()
+
+
+def _loss(torch: Any, outs: Sequence[Any], y: Any, smooth: float, weight: Any = None) -> Any:
     ce = torch.nn.functional.cross_entropy
     total = 0.0
     for o in outs:
         c = o.shape[-1]
-        total = total + ce(o.reshape(-1, c), y.reshape(-1), ignore_index=-1)
+        total = total + ce(o.reshape(-1, c), y.reshape(-1), weight=weight, ignore_index=-1)
         if smooth > 0 and o.shape[1] > 1:
             lp = torch.log_softmax(o, dim=-1)
             d = (lp[:, 1:] - lp[:, :-1].detach()) ** 2
@@ -152,14 +169,14 @@ def _pad(torch: Any, seqs: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[Any
 
 
 def _epoch(torch: Any, model: Any, opt: Any, train: Sequence[tuple[np.ndarray, np.ndarray]],
-           groups: Sequence[Sequence[int]], order: np.ndarray, smooth: float) -> float:
+           groups: Sequence[Sequence[int]], order: np.ndarray, smooth: float, weight: Any = None) -> float:
     """One pass over ``train`` in ``order``, one optimiser step per group; the mean loss."""
     model.train()
     losses = []
     for g in groups:
         x, y, lengths = _pad(torch, [train[i] for i in order[list(g)]])
         opt.zero_grad()
-        loss = _loss(torch, model(x, lengths), y, smooth)
+        loss = _loss(torch, model(x, lengths), y, smooth, weight)
         loss.backward()
         opt.step()
         losses.append(float(loss.detach()))
@@ -170,7 +187,8 @@ def fit(train: Sequence[tuple[np.ndarray, np.ndarray]], arch: Mapping[str, Any],
         epochs: int, lr: float, smooth: float, seed: int, batch: int = 4,
         validate: Callable[[dict[str, np.ndarray]], float] | None = None, every: int = 5,
         patience: int | None = None, on_epoch: Callable[[int, float, float | None], None] | None = None,
-        threads: int | None = None, schedule: str = "constant") -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
+        threads: int | None = None, schedule: str = "constant", class_weight: float = 0.0
+        ) -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
     """Train a network on whole sequences, ``batch`` per optimiser step, in a seeded order.
 
     Parameters
@@ -201,6 +219,8 @@ def fit(train: Sequence[tuple[np.ndarray, np.ndarray]], arch: Mapping[str, Any],
         torch intra-op threads.
     schedule : {"constant", "cosine"}
         Learning rate per epoch: constant, or cosine decay from ``lr`` to 0 over ``epochs``.
+    class_weight : float
+        Exponent ``p`` of the cross entropy's class weights (see :func:`class_weights`); 0: unweighted.
 
     Returns
     -------
@@ -215,6 +235,9 @@ def fit(train: Sequence[tuple[np.ndarray, np.ndarray]], arch: Mapping[str, Any],
     torch.use_deterministic_algorithms(True, warn_only=True)
     rng = np.random.default_rng(seed)
     model = build(arch, train[0][0].shape[1], n_classes)
+    weight = None
+    if class_weight:
+        weight = torch.from_numpy(class_weights([y for _, y in train], n_classes, class_weight).astype(np.float32))
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     groups = [list(g) for g in np.array_split(np.arange(len(train)), max(1, -(-len(train) // batch)))]
     best: tuple[float, int, dict[str, np.ndarray]] | None = None
@@ -225,7 +248,8 @@ def fit(train: Sequence[tuple[np.ndarray, np.ndarray]], arch: Mapping[str, Any],
             for g in opt.param_groups:
                 g["lr"] = lr * 0.5 * (1.0 + np.cos(np.pi * (epoch - 1) / epochs))
         rec: dict[str, Any] = {"epoch": epoch,
-                               "loss": _epoch(torch, model, opt, train, groups, rng.permutation(len(train)), smooth)}
+                               "loss": _epoch(torch, model, opt, train, groups, rng.permutation(len(train)), smooth,
+                                              weight)}
         if validate is not None and (epoch % every == 0 or epoch == epochs):
             model.eval()
             w = weights_of(model)
