@@ -3,8 +3,8 @@
     python scripts/train_bundled_models.py ../shared/data/jigsaws-full [--task Suturing] \
         [--scores Suturing=report.json ...]
 
-Needs ``surgcli[learn]``. Each model is trained with the default TrainParams on every labelled trial
-of its task (early stopping on one user's trials picks the number of epochs; the refit then trains on
+Needs ``surgcli[learn]``. Each model is trained with the default TrainParams (and TASK_PARAMS) on every
+labelled trial of its task (early stopping on one user's trials picks the number of epochs; the refit then trains on
 every trial, that user's too, for that many epochs), and carries a model card: training data, terms of
 use, protocol and, with ``--scores``, the LOUO cross-validated scores of a ``surg crossval`` report.
 ``--card-only`` rewrites the cards of existing models (from ``--scores``) without training.
@@ -20,6 +20,7 @@ from pathlib import Path
 
 from surgcli.ingest import ingest
 from surgcli.segmentation.files import train_segmenter_file
+from surgcli.segmentation.learn import TrainParams
 from surgcli.segmentation.model import MODELS_DIR, load
 from surgcli.tables import write_table
 
@@ -28,6 +29,11 @@ CITE = ("Y. Gao, S. S. Vedula, C. E. Reiley, N. Ahmidi, B. Varadarajan, H. C. Li
         "Working Set (JIGSAWS): A Surgical Activity Dataset for Human Motion Modeling, M2CAI (MICCAI workshop), 2014")
 TERMS = ("trained on JIGSAWS (JHU / Intuitive Surgical), distributed under its release terms: academic research "
          "use only, cite Gao et al. 2014; the model is derived from those data and is for research use")
+
+
+#: Training settings per task beyond the defaults, chosen by LOUO (docs/segmentation.md): Suturing's
+#: class-weighted loss scored better on all five metrics over seeds 0-2; Knot_Tying's scored worse.
+TASK_PARAMS: dict[str, dict[str, float]] = {"Suturing": {"class_weight": 0.5}}
 
 
 def model_name(task: str) -> str:
@@ -41,7 +47,8 @@ def card(task: str, report: Path | None) -> dict:
          "protocol": "trained on all labelled trials (early stopping on one user's trials picks the number of "
                      "epochs, then a refit on every trial for that many); scores from "
                      "leave-one-user-out cross-validation over the users present, kinematics only, "
-                     "each trial cropped to its labelled range"}
+                     "each trial cropped to its labelled range"
+                     + "".join(f"; {k} {v}" for k, v in TASK_PARAMS.get(task, {}).items())}
     if report is not None:
         rep = json.loads(report.read_text())
         c["crossval"] = {f"LOUO {conv}": {k: round(v, 1) for k, v in rep["overall"][conv].items()}
@@ -74,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
             demos = Path(tmp) / "demos.parquet"
             t = ingest(files)
             write_table(t.df, t.meta, demos)
-            m = train_segmenter_file(demos, out, card=card(task, scores.get(task)))
+            m = train_segmenter_file(demos, out, card=card(task, scores.get(task)),
+                                     params=TrainParams(**TASK_PARAMS.get(task, {})))
         tr = m.header["training"]
         print(f"{out}: {len(tr['demos'])} demos, best epoch {tr['best_epoch']}, {tr['seconds']} s, "
               f"{out.stat().st_size / 1e6:.2f} MB", file=sys.stderr)

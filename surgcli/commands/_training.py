@@ -33,7 +33,7 @@ def seed_option() -> Any:
 
 def class_weight_option() -> Any:
     return typer.Option("--class-weight", metavar="P", help="Class weights (N / (C n_c))^P in the loss, so rarer "
-                        "gestures weigh more; 0: plain cross entropy [0.5].")
+                        "gestures weigh more; 0: plain cross entropy [0].")
 
 
 def refit_option() -> Any:

@@ -100,7 +100,7 @@ class TrainParams:
     threads: int = 1
     schedule: str = "constant"
     dual: bool = False
-    class_weight: float = 0.5
+    class_weight: float = 0.0
     refit: bool = True
 
     def __post_init__(self) -> None:

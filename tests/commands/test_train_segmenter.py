@@ -118,10 +118,10 @@ def test_train_fold_then_crossval_through_the_cli(runner, demos, tmp_path):
     assert r.exit_code == 0, r.stderr
     tr = M.load(held).header["training"]
     assert not tr["refit"] and tr["validation_demos"] and not set(tr["validation_demos"]) & set(tr["demos"])
-    assert tr["params"]["class_weight"] == 0.5  # the default
-    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(held), "--class-weight", "0", *TINY])
+    assert tr["params"]["class_weight"] == 0.0  # the default
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(held), "--class-weight", "0.5", *TINY])
     assert r.exit_code == 0, r.stderr
-    assert M.load(held).header["training"]["params"]["class_weight"] == 0.0
+    assert M.load(held).header["training"]["params"]["class_weight"] == 0.5
     r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(held), "--class-weight", "-1", *TINY])
     assert_one_error(r, 2, "--class-weight: expected a value in [0, 2], got -1.0")
     rep = tmp_path / "r.json"
