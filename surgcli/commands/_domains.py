@@ -118,6 +118,7 @@ DOMAINS: dict[str, Domain] = {
     "epochs": _int(1, 100_000),
     "rate_hz": _pos(1000.0, "Hz", "rate"),
     "channels": _int(1, 1024),
+    "class_weight": Domain(0.0, 2.0),
     "seed": _int(0, 2**31 - 1),
 }
 

@@ -123,7 +123,7 @@ def test_train_fold_then_crossval_through_the_cli(runner, demos, tmp_path):
     assert r.exit_code == 0, r.stderr
     assert M.load(held).header["training"]["params"]["class_weight"] == 0.5
     r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(held), "--class-weight", "-1", *TINY])
-    assert_one_error(r, 2, "--class-weight: expected a value in [0, 2], got -1.0")
+    assert_one_error(r, 2, "--class-weight: expected a non-negative number up to 2, got -1")
     rep = tmp_path / "r.json"
     r = runner.invoke(app, ["crossval", str(demos), "--splits", str(splits), "-o", str(rep), "--fold", "1", *TINY])
     assert r.exit_code == 0, r.stderr
