@@ -10,6 +10,7 @@ The issue's target: >= 50 000 frames/s on one core.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -85,13 +86,18 @@ def main() -> int:
             print(f"torch forward, 1 thread:        {n / t_t:12,.0f} frames/s   numpy/torch speed ratio "
                   f"{t_t / t_np:.2f}")
         out = tmp / "seg.parquet"
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "surgcli", "segment", str(demos), "--method", "model", "--model",
-                        model_name, "-o", str(out)], check=True)
-        t_cli = time.perf_counter() - t0
-        print(f"surg segment --method model:    {n / t_cli:12,.0f} frames/s (whole command, {t_cli:.1f} s)")
-        ok = n / t_np >= 50_000
-        print(f"target >= 50,000 frames/s on one core: {'met' if ok else 'NOT met'}")
+
+        one = {**os.environ, **{v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
+
+        def run_cli() -> None:  # one core: BLAS pinned to one thread
+            subprocess.run([sys.executable, "-m", "surgcli", "segment", str(demos), "--method", "model", "--model",
+                            model_name, "-o", str(out)], check=True, env=one)
+
+        t_cli = _best(run_cli)
+        print(f"surg segment --method model:    {n / t_cli:12,.0f} frames/s (whole command, best of 3, "
+              f"{t_cli:.1f} s)")
+        for what, t in (("forward pass", t_np), ("whole command", t_cli)):
+            print(f"target >= 50,000 frames/s on one core, {what}: {'met' if n / t >= 50_000 else 'NOT met'}")
     return 0
 
 
