@@ -119,6 +119,7 @@ DOMAINS: dict[str, Domain] = {
     "rate_hz": _pos(1000.0, "Hz", "rate"),
     "channels": _int(1, 1024),
     "class_weight": Domain(0.0, 2.0),
+    "members": _int(1, 16),
     "seed": _int(0, 2**31 - 1),
 }
 

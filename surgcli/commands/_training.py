@@ -41,6 +41,11 @@ def refit_option() -> Any:
                         "training demos (validation user included) for the best epoch's number of epochs [refit].")
 
 
+def members_option() -> Any:
+    return typer.Option("--members", metavar="N", help="Networks in the model, trained from seeds SEED, SEED+1 … "
+                        "(each with its own validation user); their probabilities are averaged [1].")
+
+
 def train_params(**given: Any) -> Any:
     """TrainParams from the options that were given (None: the default)."""
     from surgcli.segmentation.learn import TrainParams

@@ -14,6 +14,7 @@ from surgcli.commands._training import (
     class_weight_option,
     epoch_progress,
     features_option,
+    members_option,
     rate_hz_option,
     refit_option,
     seed_option,
@@ -42,6 +43,7 @@ def crossval_cli(
     seed: Annotated[int | None, seed_option()] = None,
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
+    members: Annotated[int | None, members_option()] = None,
 ) -> None:
     """Cross-validate: accuracy, edit, F1@10/25/50 per fold and mean ± sd, per-trial averaged and pooled."""
     from surgcli.commands._domains import DOMAINS
@@ -52,11 +54,12 @@ def crossval_cli(
         if not DOMAINS["fold"].contains(k):
             raise fail(f"--fold: expected {DOMAINS['fold'].describe()}, got {k}", 2)
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, class_weight=class_weight, refit=refit)
+                          seed=seed, class_weight=class_weight, refit=refit, members=members)
     def on_fold(k: int, f: dict) -> None:
         s = f["scores"]["per_trial"]
         sys.stderr.write(f"surg: fold {k} ({f['group']}): " + ", ".join(f"{m} {s[m]:.1f}" for m in s)
-                         + f"; best epoch {f['best_epoch']}, {f['seconds']} s\n")
+                         + f"; best epoch {', '.join(str(m['best_epoch']) for m in f.get('members') or [f])}, "
+                         f"{f['seconds']} s\n")
 
     with epoch_progress("crossval", params.epochs) as on_epoch:
         rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,

@@ -14,6 +14,7 @@ from surgcli.commands._training import (
     class_weight_option,
     epoch_progress,
     features_option,
+    members_option,
     rate_hz_option,
     refit_option,
     seed_option,
@@ -45,16 +46,19 @@ def train_segmenter_cli(
     seed: Annotated[int | None, seed_option()] = None,
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
+    members: Annotated[int | None, members_option()] = None,
 ) -> None:
     """Learn gestures from labelled demonstrations; early stopping on a validation user of the training set."""
     from surgcli.segmentation.files import train_segmenter_file
 
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, class_weight=class_weight, refit=refit)
+                          seed=seed, class_weight=class_weight, refit=refit, members=members)
     with epoch_progress("train", params.epochs) as on_epoch:
         model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
                                      corrections=corrections, params=params, on_epoch=on_epoch)
     tr = model.header["training"]
-    sys.stderr.write(f"surg: trained {arch} on {len(tr['demos'])} demos ({len(model.classes)} classes), "
-                     f"best epoch {tr['best_epoch']} of {tr['epochs_run']}, {tr['seconds']} s -> {output}\n")
+    best = ", ".join(f"{m['best_epoch']} of {m['epochs_run']}" for m in tr.get("members") or [tr])
+    what = f"{arch} ({len(model.networks)} networks)" if len(model.networks) > 1 else arch
+    sys.stderr.write(f"surg: trained {what} on {len(tr['demos'])} demos ({len(model.classes)} classes), "
+                     f"best epoch {best}, {tr['seconds']} s -> {output}\n")

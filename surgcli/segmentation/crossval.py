@@ -124,21 +124,24 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
         if not test:
             continue
         group = str(rows["group"].iloc[0]) if "group" in rows.columns else None
-        val = choose_validation(train, info, p.seed + k, exclude_group=group)
         tf = time.monotonic()
         fold_epoch: Callable[[int, float, float | None], None] | None = None
         if on_epoch is not None:
             def fold_epoch(e: int, loss: float, v: float | None, k: int = k) -> None:
                 on_epoch(k, e, loss, v)
-        model = train_model({d: data[d] for d in train}, p, validation=val, on_epoch=fold_epoch)
+        def val_of(seed: int, train: list[str] = train, k: int = k, group: str | None = group) -> list[str]:
+            return choose_validation(train, info, seed + k, exclude_group=group)
+
+        model = train_model({d: data[d] for d in train}, p, validation=val_of, on_epoch=fold_epoch)
+        record = model.header["training"]
         res = score_predictions(model, {d: data[d] for d in test})
         seen = {str(v) for d in test for v in data[d].labels if v is not None}
         classes = class_order(sorted(set(model.classes) | seen))
         remap = np.array([classes.index(c) for c in model.classes], dtype=np.int64)
         res = [(d, sc, c, remap[pred]) for d, sc, c, pred in res]
-        rep = {"fold": k, "group": group, "test": test, "validation": val,
-               "best_epoch": model.header["training"]["best_epoch"],
-               "validation_score": model.header["training"]["validation_score"],
+        rep = {"fold": k, "group": group, "test": test, "validation": record["validation_demos"],
+               "best_epoch": record["best_epoch"], "validation_score": record["validation_score"],
+               **({"members": record["members"]} if "members" in record else {}),
                "seconds": round(time.monotonic() - tf, 1), "scores": _summaries(res),
                "confusion": {"classes": classes, "matrix": confusion(res, data, classes).tolist()},
                "per_demo": [{"demo": d, **{m: round(sc[m], 2) for m in METRICS}, "counts": _counts_dict(c)}

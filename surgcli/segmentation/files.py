@@ -159,9 +159,10 @@ def train_segmenter_file(demos: str | os.PathLike[str], output: str | os.PathLik
     if not data:
         where = f"fold {fold} of {splits}" if splits is not None else str(demos)
         raise DataError(f"{where}: no training demo has labelled frames (gesture column or segments)")
-    val = choose_validation(sorted(data), info, p.seed, exclude_group=group)
+    names = sorted(data)
     extra = {**labels, "source": str(demos), "splits": str(splits) if splits else None, "fold": fold}
-    model = train_model(data, p, validation=val, on_epoch=on_epoch, extra=extra)
+    model = train_model(data, p, validation=lambda seed: choose_validation(names, info, seed, exclude_group=group),
+                        on_epoch=on_epoch, extra=extra)
     if card:
         model.header["card"] = card
     model.save(output)

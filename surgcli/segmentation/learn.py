@@ -16,7 +16,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -80,6 +80,12 @@ class TrainParams:
         After early stopping, train again from the start on all the given
         demos (the validation demos too) for the best epoch's number of epochs,
         and keep those weights (early stopping picks the length of training).
+    members : int
+        Networks in the model (an ensemble): member ``i`` is trained from seed
+        ``seed + i`` (with its own validation user, see :func:`train_model`)
+        and the model's probabilities are the mean of theirs. More than one
+        needs ``refit``, so that every member is trained on the same demos and
+        shares one normalisation and class list.
     """
 
     features: str = "psm"
@@ -102,6 +108,7 @@ class TrainParams:
     dual: bool = False
     class_weight: float = 0.0
     refit: bool = True
+    members: int = 1
 
     def __post_init__(self) -> None:
         if self.features not in feat.FEATURE_SETS:
@@ -109,7 +116,8 @@ class TrainParams:
                              param="features")
         if self.arch not in ("mstcn", "bigru"):
             raise UsageError(f"arch: expected mstcn or bigru, got {self.arch!r}", param="arch")
-        for name in ("stages", "layers", "channels", "hidden", "epochs", "batch", "every", "patience", "threads"):
+        for name in ("stages", "layers", "channels", "hidden", "epochs", "batch", "every", "patience", "threads",
+                     "members"):
             if int(getattr(self, name)) < 1:
                 raise UsageError(f"{name}: expected >= 1, got {getattr(self, name)}", param=name)
         for name in ("rate_hz", "lr"):
@@ -120,6 +128,12 @@ class TrainParams:
         if not 0 <= self.class_weight <= 2:
             raise UsageError(f"class_weight: expected a value in [0, 2], got {self.class_weight}",
                              param="class_weight")
+        if self.members > 16:
+            raise UsageError(f"members: expected at most 16 networks, got {self.members}", param="members")
+        if self.members > 1 and not self.refit:
+            raise UsageError("members: an ensemble needs the refit (every network trained on all the demos, so they "
+                             "share one normalisation and class list); drop --no-refit or use one member",
+                             param="members")
         if not 0 <= self.dropout < 1:
             raise UsageError(f"dropout: expected a value in [0, 1), got {self.dropout}", param="dropout")
 
@@ -255,21 +269,24 @@ def score_predictions(model: SegmenterModel, data: Mapping[str, LabelledDemo]
 
 
 def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = None,
-                validation: Sequence[str] = (), on_epoch: Callable[[int, float, float | None], None] | None = None,
+                validation: Sequence[str] | Callable[[int], Sequence[str]] = (),
+                on_epoch: Callable[[int, float, float | None], None] | None = None,
                 extra: Mapping[str, Any] | None = None) -> SegmenterModel:
     """Train a segmenter on ``data`` minus ``validation`` (which steers early stopping), then refit.
 
     With ``params.refit`` (the default) and validation demos, the best epoch of
     that run is how long a second run trains, from the same seed, on all of
     ``data``; its weights are the model's. Normalisation and classes then come
-    from all of ``data``.
+    from all of ``data``. With ``params.members`` > 1 this is done once per
+    member, from seeds ``seed``, ``seed + 1`` …, and the model holds them all.
 
     Parameters
     ----------
     data : mapping demo → LabelledDemo
     params : TrainParams
-    validation : sequence of str
-        Demos of ``data`` held out for early stopping; empty: train ``epochs`` epochs.
+    validation : sequence of str, or callable seed → sequence of str
+        Demos of ``data`` held out for early stopping (a callable gives each
+        member's from its seed); empty: train ``epochs`` epochs.
     on_epoch : callable, optional
         ``on_epoch(epoch, loss, validation score or None)``.
     extra : mapping, optional
@@ -281,18 +298,44 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
         No labelled training demo.
     """
     p = params or TrainParams()
+    t0 = time.monotonic()
+    runs_ = []
+    for i in range(p.members):
+        seed = p.seed + i
+        val = validation(seed) if callable(validation) else validation
+        runs_.append(_train_network(data, replace(p, seed=seed, members=1), list(val), on_epoch))
+    header, _, record = runs_[0]
+    for h, _, _ in runs_[1:]:  # the refit makes every member's demos, normalisation and classes the same
+        assert h["normalisation"] == header["normalisation"] and h["classes"] == header["classes"]
+    final_names = record.pop("demos")
+    header["training"] = {
+        "demos": final_names, **record,
+        "data_sha256": data_hash({d: data[d] for d in final_names}),
+        "epochs": p.epochs, "params": {k: getattr(p, k) for k in TrainParams.__dataclass_fields__},
+        "seconds": round(time.monotonic() - t0, 1), **(extra or {}),
+    }
+    if p.members > 1:
+        header.update(version=2, members=p.members)
+        header["training"]["members"] = [{k: v for k, v in r.items() if k not in ("demos", "refit")}
+                                         for _, _, r in runs_]
+    return SegmenterModel(header=header, networks=[w for _, w, _ in runs_])
+
+
+def _train_network(data: Mapping[str, LabelledDemo], p: TrainParams, validation: Sequence[str],
+                   on_epoch: Callable[[int, float, float | None], None] | None
+                   ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+    """One network: header (without ``training``), weights and its record (demos, seed, best epoch …)."""
     val = [d for d in validation if d in data]
     train_names = [d for d in sorted(data) if d not in set(val)]
     if not train_names:
         raise DataError("training set: no demo with labelled frames (gesture column or segments)")
-    t0 = time.monotonic()
     refit = p.refit and bool(val)
     final_names = sorted(data) if refit else train_names
     header = first = _header(p, data, train_names)
     val_data = {d: data[d] for d in val}
 
     def validate(w: dict[str, np.ndarray]) -> float:
-        m = SegmenterModel(header=first, weights=w)
+        m = SegmenterModel(header=first, networks=[w])
         res = score_predictions(m, val_data)
         return float(np.mean([[r[1][k] for k in VAL_METRICS] for r in res]))
 
@@ -307,22 +350,16 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
         header = _header(p, data, final_names)
         weights, _ = tr.fit(_sequences(data, final_names, header), n_classes=len(header["classes"]),
                             epochs=best_epoch, validate=None, on_epoch=on_epoch, **fit)
-    header["training"] = {
-        "demos": final_names, "validation_demos": val, "refit": refit,
-        "data_sha256": data_hash({d: data[d] for d in final_names}),
-        "seed": p.seed, "epochs": p.epochs, "epochs_run": max(h.get("epoch", 0) for h in history),
-        "best_epoch": best_epoch,
-        "validation_score": best["best_val"] if best else None,
-        "params": {k: getattr(p, k) for k in TrainParams.__dataclass_fields__},
-        "seconds": round(time.monotonic() - t0, 1), **(extra or {}),
-    }
-    return SegmenterModel(header=header, weights=weights)
+    record = {"demos": final_names, "validation_demos": val, "refit": refit, "seed": p.seed,
+              "epochs_run": max(h.get("epoch", 0) for h in history), "best_epoch": best_epoch,
+              "validation_score": best["best_val"] if best else None}
+    return header, weights, record
 
 
 def _sequences(data: Mapping[str, LabelledDemo], names: Sequence[str], header: dict[str, Any]
                ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Normalised features pooled to the model's rate, and class codes, of the demos ``names``."""
-    model = SegmenterModel(header=header, weights={})
+    model = SegmenterModel(header=header, networks=[{}])
     out = []
     for d in names:
         s = model.stride(data[d].rate_hz)

@@ -13,7 +13,14 @@ File format (``.npz``, read with ``allow_pickle=False``; no pickle anywhere):
     epochs, validation demos, corrections, …) and optionally ``card`` (the
     model card: data, terms of use, protocol, cross-validated scores).
 ``w/<name>``
-    float32 weight arrays by PyTorch ``state_dict`` name.
+    float32 weight arrays by PyTorch ``state_dict`` name (version 1: one network).
+``w<i>/<name>``
+    version 2, an ensemble: ``header["members"]`` networks of one
+    architecture (``i`` = 0 … members − 1, trained from seeds ``seed + i``);
+    the model's probabilities are the mean of theirs.
+
+A single network is written as version 1 (which surgcli 0.x before ensembles
+reads too), an ensemble as version 2; both are read.
 
 A bundled model is named without a path: ``jigsaws-suturing`` is
 ``surgcli/models/jigsaws-suturing.npz``.
@@ -41,6 +48,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FORMAT = "surgcli-segmenter"
 FORMAT_VERSION = 1
+#: Format versions this surgcli reads: 1 (one network), 2 (``members`` networks).
+READ_VERSIONS = (1, 2)
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 
@@ -52,11 +61,17 @@ class SegmenterModel:
     ----------
     header : dict
         See the module docstring.
-    weights : dict of str to ndarray (float32)
+    networks : list of dict of str to ndarray (float32)
+        The weights of each network (one, or the members of an ensemble).
     """
 
     header: dict[str, Any]
-    weights: dict[str, np.ndarray] = field(repr=False)
+    networks: list[dict[str, np.ndarray]] = field(repr=False)
+
+    @property
+    def weights(self) -> dict[str, np.ndarray]:
+        """The first (with one network, the only) network's weights."""
+        return self.networks[0]
 
     @property
     def classes(self) -> list[str]:
@@ -92,10 +107,16 @@ class SegmenterModel:
         Returns
         -------
         ndarray of float32, shape (n, C)
+            With several networks, the mean of their probabilities.
         """
         s = self.stride(table_rate_hz)
-        z = net.forward(feat.pool(self.normalise(x), s), self.weights, self.header["arch"])
-        return feat.unpool(net.softmax(z), s, len(x))
+        h = feat.pool(self.normalise(x), s)
+        p = net.softmax(net.forward(h, self.networks[0], self.header["arch"]))
+        for w in self.networks[1:]:
+            p += net.softmax(net.forward(h, w, self.header["arch"]))
+        if len(self.networks) > 1:
+            p /= np.float32(len(self.networks))
+        return feat.unpool(p, s, len(x))
 
     def predict_demo(self, df_demo: pd.DataFrame, table_rate_hz: float | None = None) -> np.ndarray:
         """Class probabilities of every row of one demo, shape (n, C)."""
@@ -105,9 +126,23 @@ class SegmenterModel:
         return self.probabilities(feat.demo_features(df_demo, self.arms), table_rate_hz)
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the model atomically as ``.npz`` (header JSON + float32 weights)."""
-        arrays = {"header": np.frombuffer(json.dumps(self.header, sort_keys=True).encode(), dtype=np.uint8)}
-        arrays.update({f"w/{k}": np.asarray(v, np.float32) for k, v in self.weights.items()})
+        """Write the model atomically as ``.npz`` (header JSON + float32 weights).
+
+        One network is written as format version 1 (``w/<name>``), several as
+        version 2 (``members`` in the header, ``w<i>/<name>``).
+        """
+        header = dict(self.header)
+        header.pop("members", None)
+        if len(self.networks) == 1:
+            header["version"] = 1
+            prefixes = ["w/"]
+        else:
+            header.update(version=2, members=len(self.networks))
+            prefixes = [f"w{i}/" for i in range(len(self.networks))]
+        check_header(header, self.networks, "model to save")
+        arrays = {"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)}
+        for pre, w in zip(prefixes, self.networks, strict=True):
+            arrays.update({f"{pre}{k}": np.asarray(v, np.float32) for k, v in w.items()})
         with atomic_output(path) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
@@ -149,19 +184,38 @@ def load(model: str | os.PathLike[str]) -> SegmenterModel:
         header = json.loads(arrays.pop("header").tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError):
         raise DataError(f"{path}: segmenter model header is not valid JSON") from None
-    weights = {k[2:]: v for k, v in arrays.items() if k.startswith("w/")}
-    check_header(header, weights, str(path))
-    return SegmenterModel(header=header, weights=weights)
+    networks = _split_networks(header, arrays, str(path))
+    check_header(header, networks, str(path))
+    return SegmenterModel(header=header, networks=networks)
 
 
-def check_header(header: Any, weights: dict[str, np.ndarray], source: str) -> None:
-    """Raise a one-line :class:`DataError` if the header or weights are not a model of this version."""
+def _split_networks(header: Any, arrays: dict[str, np.ndarray], source: str) -> list[dict[str, np.ndarray]]:
+    """The weight arrays of each network: ``w/`` (version 1) or ``w0/`` … (version 2)."""
+    version = header.get("version") if isinstance(header, dict) else None
+    if version == 2:
+        k = header.get("members")
+        if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= 64:
+            raise DataError(f"{source}: segmenter model 'members' is {k!r}, expected a whole number 1-64")
+        prefixes = [f"w{i}/" for i in range(k)]
+    else:
+        prefixes = ["w/"]
+    networks = [{name[len(pre):]: v for name, v in arrays.items() if name.startswith(pre)} for pre in prefixes]
+    stray = sorted(n for n in arrays if not any(n.startswith(pre) for pre in prefixes))
+    if stray and isinstance(header, dict) and header.get("format") == FORMAT and version in READ_VERSIONS:
+        raise DataError(f"{source}: unexpected array {stray[0]!r} in a version {version} segmenter model")
+    return networks
+
+
+def check_header(header: Any, networks: list[dict[str, np.ndarray]], source: str) -> None:
+    """Raise a one-line :class:`DataError` if the header or weights are not a model this surgcli reads."""
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         found = header.get("format") if isinstance(header, dict) else None
         raise DataError(f"{source}: not a segmenter model (format {found!r}, expected {FORMAT!r})")
-    if header.get("version") != FORMAT_VERSION:
+    if header.get("version") not in READ_VERSIONS:
         raise DataError(f"{source}: segmenter model format version {header.get('version')!r}; "
-                        f"this surgcli reads version {FORMAT_VERSION}")
+                        f"this surgcli reads versions {', '.join(map(str, READ_VERSIONS))}")
+    if not networks:
+        raise DataError(f"{source}: segmenter model holds no network")
     try:
         arms = list(header["features"]["arms"])
         names = list(header["features"]["names"])
@@ -178,16 +232,19 @@ def check_header(header: Any, weights: dict[str, np.ndarray], source: str) -> No
                         f"this surgcli computes for arms {', '.join(arms)}")
     if not n_mean == n_std == len(names):
         raise DataError(f"{source}: normalisation has {n_mean}/{n_std} values for {len(names)} features")
-    for k, shape in expected.items():
-        if k not in weights:
-            raise DataError(f"{source}: weight {k!r} missing")
-        if tuple(weights[k].shape) != shape:
-            raise DataError(f"{source}: weight {k!r} has shape {tuple(weights[k].shape)}, expected {shape}")
-        if not np.isfinite(weights[k]).all():
-            raise DataError(f"{source}: weight {k!r} holds non-finite values")
-    extra = sorted(set(weights) - set(expected))
-    if extra:
-        raise DataError(f"{source}: unexpected weight {extra[0]!r} for architecture {arch.get('name')!r}")
+    for i, weights in enumerate(networks):
+        which = f"network {i}: " if len(networks) > 1 else ""
+        for k, shape in expected.items():
+            if k not in weights:
+                raise DataError(f"{source}: {which}weight {k!r} missing")
+            if tuple(weights[k].shape) != shape:
+                raise DataError(f"{source}: {which}weight {k!r} has shape {tuple(weights[k].shape)}, "
+                                f"expected {shape}")
+            if not np.isfinite(weights[k]).all():
+                raise DataError(f"{source}: {which}weight {k!r} holds non-finite values")
+        extra = sorted(set(weights) - set(expected))
+        if extra:
+            raise DataError(f"{source}: {which}unexpected weight {extra[0]!r} for architecture {arch.get('name')!r}")
 
 
 def is_model(path: str | os.PathLike[str]) -> bool:
@@ -210,14 +267,19 @@ def card_text(header: dict[str, Any]) -> str:
     arch = header["arch"]
     out.write(f"segmenter model (format {header['format']} v{header['version']})\n")
     out.write(f"  network: {arch['name']} {json.dumps({k: v for k, v in arch.items() if k != 'name'})}\n")
+    members = tr.get("members") or []
+    if members:
+        out.write(f"  ensemble: {len(members)} networks (seeds {', '.join(str(m.get('seed')) for m in members)}; "
+                  f"best epochs {', '.join(str(m.get('best_epoch')) for m in members)}), probabilities averaged\n")
     out.write(f"  features: {header['features']['set']} ({len(header['features']['names'])} per frame, arms "
               f"{', '.join(header['features']['arms'])}); rate {header['rate_hz']:g} Hz internally, "
               f"{header['input_rate_hz']:g} Hz input\n")
     out.write(f"  classes: {', '.join(header['classes'])}\n")
     if tr:
         out.write(f"  trained on: {len(tr.get('demos', []))} demos, data sha256 {str(tr.get('data_sha256'))[:16]}…, "
-                  f"seed {tr.get('seed')}, best epoch {tr.get('best_epoch')} of {tr.get('epochs')}"
-                  f"{' (then a refit on all of them)' if tr.get('refit') else ''}, "
+                  + (f"seed {tr.get('seed')}, best epoch {tr.get('best_epoch')} of {tr.get('epochs')}" if not members
+                     else f"seeds from {tr.get('seed')}, at most {tr.get('epochs')} epochs")
+                  + f"{' (then a refit on all of them)' if tr.get('refit') else ''}, "
                   f"labels {tr.get('labels')}, corrections {tr.get('corrections') or 'none'}\n")
     for key in ("data", "terms", "cite", "protocol"):
         if key in card:

@@ -142,3 +142,36 @@ def test_fold_without_training_labels_is_exit_1(runner, demos, tmp_path):
     r = runner.invoke(app, ["train-segmenter", str(tmp_path / "d.parquet"), "-o", str(tmp_path / "m.npz"),
                             "--splits", str(splits), "--fold", "1", *TINY])
     assert_one_error(r, 1, "no training demo has labelled frames")
+
+
+def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, tmp_path):
+    pytest.importorskip("torch")
+    out = tmp_path / "ens.npz"
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "2", "--seed", "3", *TINY])
+    assert r.exit_code == 0, r.stderr
+    assert "(2 networks)" in r.stderr
+    m = M.load(out)
+    assert len(m.networks) == 2 and [x["seed"] for x in m.header["training"]["members"]] == [3, 4]
+    r = runner.invoke(app, ["info", str(out)])
+    assert r.exit_code == 0 and "ensemble: 2 networks (seeds 3, 4;" in r.stdout
+    seg = tmp_path / "seg.parquet"
+    r = runner.invoke(app, ["segment", str(demos), "--method", "model", "--model", str(out), "-o", str(seg)])
+    assert r.exit_code == 0, r.stderr
+    got = read_table(seg, kind="segments").df
+    df = read_table(demos).df
+    rows = df[df.demo == "Task_B001"].reset_index(drop=True)
+    expected = np.array(m.classes)[m.predict_demo(rows).argmax(axis=1)]
+    for _, s in got[got.demo == "Task_B001"].iterrows():
+        assert (expected[s.start:s.stop] == s.label).all()
+    splits = tmp_path / "s.parquet"
+    assert runner.invoke(app, ["splits", str(demos), "-o", str(splits)]).exit_code == 0
+    rep = tmp_path / "r.json"
+    r = runner.invoke(app, ["crossval", str(demos), "--splits", str(splits), "-o", str(rep), "--fold", "2",
+                            "--members", "2", *TINY])
+    assert r.exit_code == 0, r.stderr
+    fold = json.loads(rep.read_text())["folds"][0]
+    assert [x["seed"] for x in fold["members"]] == [0, 1] and fold["best_epoch"] == fold["members"][0]["best_epoch"]
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "2", "--no-refit", *TINY])
+    assert_one_error(r, 2, "members: an ensemble needs the refit")
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "17", *TINY])
+    assert_one_error(r, 2, "--members: expected")

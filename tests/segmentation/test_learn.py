@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surgcli.errors import DataError
+from surgcli.errors import DataError, UsageError
 from surgcli.segmentation.crossval import crossval
 from surgcli.segmentation.learn import TrainParams, choose_validation, labelled_demos, score_predictions, train_model
+from surgcli.segmentation.model import SegmenterModel
 from surgcli.segmentation.splits import make_splits
 from tests.segmentation.fixtures import synthetic_demos
 
@@ -84,3 +85,32 @@ def test_a_fold_without_training_labels_is_a_data_error(data):
     only_test = {k: v for k, v in data.items() if k.startswith("Task_A")}
     with pytest.raises(DataError, match="no training demo has labelled frames"):
         crossval(only_test, splits, TINY, folds=[1])
+
+
+def test_an_ensemble_is_its_members_each_trained_alone(data):
+    train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
+    names = sorted(train)
+    ens = train_model(train, TrainParams(**{**TINY.__dict__, "members": 2}),
+                      validation=lambda seed: choose_validation(names, None, seed))
+    assert len(ens.networks) == 2 and ens.header["version"] == 2 and ens.header["members"] == 2
+    members = ens.header["training"]["members"]
+    assert [m["seed"] for m in members] == [0, 1]
+    for i, rec in enumerate(members):
+        alone = train_model(train, TrainParams(**{**TINY.__dict__, "seed": i}),
+                            validation=choose_validation(names, None, i))
+        assert rec["validation_demos"] == alone.header["training"]["validation_demos"]
+        assert rec["best_epoch"] == alone.header["training"]["best_epoch"]
+        assert alone.header["normalisation"] == ens.header["normalisation"]
+        for k in alone.weights:
+            np.testing.assert_array_equal(ens.networks[i][k], alone.weights[k])
+    assert members[0]["validation_demos"] != members[1]["validation_demos"]  # seeds pick other users
+    x = data["Task_D001"]
+    probs = [SegmenterModel(header=ens.header, networks=[w]).probabilities(x.x, x.rate_hz) for w in ens.networks]
+    np.testing.assert_allclose(ens.probabilities(x.x, x.rate_hz), np.mean(probs, axis=0), atol=1e-6)
+
+
+def test_an_ensemble_without_the_refit_is_refused():
+    with pytest.raises(UsageError, match="members: an ensemble needs the refit"):
+        TrainParams(members=3, refit=False)
+    with pytest.raises(UsageError, match="members: expected >= 1"):
+        TrainParams(members=0)

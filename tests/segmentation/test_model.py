@@ -25,7 +25,7 @@ def _model(arms=("psml", "psmr"), classes=("G1", "G2"), seed=0) -> M.SegmenterMo
               "features": {"set": "psm", "arms": list(arms), "names": F.feature_names(arms)},
               "normalisation": {"mean": [0.0] * d, "std": [1.0] * d}, "classes": list(classes),
               "rate_hz": 10.0, "input_rate_hz": 30.0, "training": {"data_sha256": "0" * 64, "demos": []}}
-    return M.SegmenterModel(header=header, weights=w)
+    return M.SegmenterModel(header=header, networks=[w])
 
 
 def test_save_load_round_trip_without_pickle(tmp_path):
@@ -108,3 +108,84 @@ def test_bundled_models_load_and_carry_a_card():
         assert M.resolve(name).stat().st_size <= 5 * 2**20
         text = M.card_text(m.header)
         assert "cross-validated" in text and "terms" in text
+
+
+def _ensemble(k=3) -> M.SegmenterModel:
+    members = [_model(seed=s) for s in range(k)]
+    header = dict(members[0].header, version=2, members=k)
+    return M.SegmenterModel(header=header, networks=[m.weights for m in members])
+
+
+def test_an_ensemble_averages_its_networks_and_round_trips_as_version_2(tmp_path):
+    ens = _ensemble(3)
+    df = synthetic_demos(users="A", trials=1, n=101)
+    each = [M.SegmenterModel(header=_model().header, networks=[w]).predict_demo(df) for w in ens.networks]
+    np.testing.assert_allclose(ens.predict_demo(df), np.mean(each, axis=0), atol=1e-6)
+    assert not np.allclose(each[0], each[1])  # the members differ, so the mean is not any one of them
+    p = tmp_path / "e.npz"
+    ens.save(p)
+    with np.load(p, allow_pickle=False) as z:
+        assert {k.split("/")[0] for k in z.files} == {"header", "w0", "w1", "w2"}
+    back = M.load(p)
+    assert back.header["version"] == 2 and back.header["members"] == 3 and len(back.networks) == 3
+    for a, b in zip(ens.networks, back.networks, strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(back.predict_demo(df), ens.predict_demo(df))
+
+
+def test_one_network_is_still_written_as_version_1(tmp_path):
+    p = tmp_path / "m.npz"
+    _model().save(p)
+    with np.load(p, allow_pickle=False) as z:
+        header = json.loads(z["header"].tobytes())
+        assert header["version"] == 1 and "members" not in header
+        assert all(k == "header" or k.startswith("w/") for k in z.files)
+
+
+def _write_v2(path, header, networks, extra=()):
+    arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
+    for i, w in enumerate(networks):
+        arrays.update({f"w{i}/{k}": v for k, v in w.items()})
+    arrays.update({k: np.zeros(1, np.float32) for k in extra})
+    np.savez(path, **arrays)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda h, n: h.update(members=4), "network 3: weight 'stages.0.inp.weight' missing"),
+    (lambda h, n: h.update(members="3"), "'members' is '3'"),
+    (lambda h, n: h.update(members=0), "'members' is 0"),
+    (lambda h, n: n[1].update({"stages.0.inp.bias": np.full(4, np.nan, np.float32)}), "network 1: weight "
+     "'stages.0.inp.bias' holds non-finite values"),
+])
+def test_bad_ensembles_are_one_line_data_errors(tmp_path, change, message):
+    ens = _ensemble(3)
+    h, n = json.loads(json.dumps(ens.header)), [dict(w) for w in ens.networks]
+    change(h, n)
+    _write_v2(tmp_path / "bad.npz", h, n)
+    with pytest.raises(DataError, match=message) as e:
+        M.load(tmp_path / "bad.npz")
+    assert "\n" not in str(e.value)
+
+
+def test_stray_arrays_are_refused_not_ignored(tmp_path):
+    ens = _ensemble(2)
+    _write_v2(tmp_path / "e.npz", ens.header, ens.networks, extra=["w2/stages.0.inp.bias"])
+    with pytest.raises(DataError, match="unexpected array 'w2/stages.0.inp.bias'"):
+        M.load(tmp_path / "e.npz")
+    h = dict(ens.header, version=1)
+    h.pop("members")
+    _write(tmp_path / "v1.npz", h, ens.networks[0])
+    with np.load(tmp_path / "v1.npz") as z:
+        arrays = dict(z)
+    np.savez(tmp_path / "v1x.npz", **arrays, **{"w1/stages.0.inp.bias": np.zeros(4, np.float32)})
+    with pytest.raises(DataError, match="unexpected array 'w1/"):
+        M.load(tmp_path / "v1x.npz")
+
+
+def test_card_of_an_ensemble_names_its_members():
+    ens = _ensemble(2)
+    ens.header["training"] = {"demos": ["a"], "seed": 5, "epochs": 40, "refit": True,
+                              "members": [{"seed": 5, "best_epoch": 20}, {"seed": 6, "best_epoch": 15}]}
+    text = M.card_text(ens.header)
+    assert "ensemble: 2 networks (seeds 5, 6; best epochs 20, 15)" in text and "v2" in text
