@@ -69,19 +69,18 @@ def demo_features(df_demo: pd.DataFrame, arms: Sequence[str]) -> np.ndarray:
         NaNs (a frame an arm has no value for) are replaced by the nearest valid
         value of the same column, or 0 where a column has none.
     """
+    raw = df_demo[table_columns(arms)].to_numpy(np.float64)  # one selection: 14 columns per arm
     blocks = []
-    for a in arms:
-        pos = df_demo[[f"{a}_{c}" for c in _POS]].to_numpy(np.float64)
-        q = df_demo[[f"{a}_{c}" for c in _QUAT]].to_numpy(np.float64)
+    for i in range(len(arms)):
+        a = raw[:, 14 * i:14 * (i + 1)]
+        q = a[:, 3:7]
         norm = np.linalg.norm(q, axis=1, keepdims=True)
         ok = np.isfinite(norm[:, 0]) & (norm[:, 0] > 0)
         q = np.where(ok[:, None], q / np.where(ok[:, None], norm, 1.0), [0.0, 0.0, 0.0, 1.0])
         r = matrix_from_quat(q)
         rot6 = np.concatenate([r[:, :, 0], r[:, :, 1]], axis=1)
         rot6[~ok] = np.nan
-        vel = df_demo[[f"{a}_{c}" for c in _VEL]].to_numpy(np.float64)
-        jaw = df_demo[[f"{a}_jaw"]].to_numpy(np.float64)
-        blocks.extend([pos, rot6, vel, jaw])
+        blocks.extend([a[:, 0:3], rot6, a[:, 7:14]])
     x = np.concatenate(blocks, axis=1) if blocks else np.zeros((len(df_demo), 0))
     return _fill_nan(x).astype(np.float32)
 
