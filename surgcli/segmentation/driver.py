@@ -17,7 +17,7 @@ from surgcli.schema import DEMOS_PER_CHUNK, complete_segments
 from surgcli.schema import arms as arms_of
 from surgcli.segmentation.annotations import segment_annotations
 from surgcli.segmentation.common import default_arms, demo_of, demo_slices, params_of
-from surgcli.segmentation.features import check_columns
+from surgcli.segmentation.features import check_columns, table_columns
 from surgcli.segmentation.learned import segment_model
 from surgcli.segmentation.model import SegmenterModel, load
 from surgcli.segmentation.motion import MotionParams, segment_motion
@@ -207,7 +207,15 @@ def segment_file(demos: str | os.PathLike[str], output: str | os.PathLike[str], 
     DataFrame
         The segments table that was written.
     """
-    stream = tables.iter_chunks(demos, kind="demonstrations", demos_per_chunk=demos_per_chunk or DEMOS_PER_CHUNK)
+    meta_params = params_metadata(method, **params)
+    select = None
+    if method == "model":  # load once, before any work; the table names the model and its training data
+        params = _model_params(params)
+        meta_params["data_sha256"] = params["model"].header.get("training", {}).get("data_sha256")
+        needed = set(table_columns(params["model"].arms))
+        select = needed.__contains__  # read only the model's columns (with demo, frame, t)
+    stream = tables.iter_chunks(demos, kind="demonstrations", demos_per_chunk=demos_per_chunk or DEMOS_PER_CHUNK,
+                                select=select)
     first = next(stream)  # checked before any work; its metadata names the demos
     table_meta = first.meta
     n_demos = len(table_meta.get("demos") or {}) or None
@@ -220,10 +228,6 @@ def segment_file(demos: str | os.PathLike[str], output: str | os.PathLike[str], 
             seen += int(c.df["demo"].nunique())
             yield c.df
 
-    meta_params = params_metadata(method, **params)
-    if method == "model":  # load once, before any work; the table names the model and its training data
-        params = _model_params(params)
-        meta_params["data_sha256"] = params["model"].header.get("training", {}).get("data_sha256")
     segs = segment(frames(), method, arms=arms, per_arm=per_arm,
                    gripper=gripper, execution=execution, failures=failures, total=n_demos, **params)
     meta = {

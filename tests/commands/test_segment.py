@@ -182,7 +182,7 @@ def test_segment_streams_chunks_of_demos_with_the_same_result(tmp_path, monkeypa
     runner = CliRunner()
     assert runner.invoke(cli_app, ["segment", str(demos), "--method", "annotations", "-o", str(whole)]).exit_code == 0
     original = tables.iter_chunks
-    monkeypatch.setattr(tables, "iter_chunks", lambda p, kind, demos_per_chunk=2: original(p, kind, 2))
+    monkeypatch.setattr(tables, "iter_chunks", lambda p, kind, demos_per_chunk=2, **kw: original(p, kind, 2, **kw))
     chunked = tmp_path / "chunked.parquet"
     assert runner.invoke(cli_app, ["segment", str(demos), "--method", "annotations", "-o", str(chunked)]).exit_code == 0
     pd.testing.assert_frame_equal(read_table(whole).df, read_table(chunked).df)
