@@ -55,7 +55,11 @@ def train_params(**given: Any) -> Any:
 
 @contextlib.contextmanager
 def epoch_progress(description: str, epochs: int) -> Iterator[Callable[..., None]]:
-    """Yield ``on_epoch(epoch, loss, val[, fold])`` drawing a bar with epoch and loss on stderr (a terminal only)."""
+    """Yield ``on_epoch(epoch, loss, val[, fold[, stage]])``: a bar of epoch and loss on stderr (a terminal only).
+
+    ``stage`` (``refit``, ``member 2/3`` …) is shown before the epoch; a new stage restarts the
+    bar and clears the validation score (a refit has none).
+    """
     if not sys.stderr.isatty():
         yield lambda *a: None
         return
@@ -65,14 +69,17 @@ def epoch_progress(description: str, epochs: int) -> Iterator[Callable[..., None
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    transient=True, console=Console(stderr=True))
     task = bar.add_task(description, total=epochs)
-    state: dict[str, Any] = {"val": None}
+    state: dict[str, Any] = {"val": None, "run": None}
 
-    def update(epoch: int, loss: float, val: float | None, fold: int | None = None) -> None:
+    def update(epoch: int, loss: float, val: float | None, fold: int | None = None, stage: str = "") -> None:
+        if state["run"] != (fold, stage):
+            state.update(val=None, run=(fold, stage))
         if val is not None:
             state["val"] = val
         v = f" val {state['val']:.1f}" if state["val"] is not None else ""
         f = f"fold {fold} " if fold is not None else ""
-        bar.update(task, completed=epoch, description=f"{description} {f}epoch {epoch} loss {loss:.3f}{v}")
+        st = f"{stage} " if stage else ""
+        bar.update(task, completed=epoch, description=f"{description} {f}{st}epoch {epoch} loss {loss:.3f}{v}")
 
     bar.start()
     try:

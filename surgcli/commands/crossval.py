@@ -64,7 +64,7 @@ def crossval_cli(
     with epoch_progress("crossval", params.epochs) as on_epoch:
         rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
                             folds=fold or None, on_fold=on_fold,
-                            on_epoch=lambda k, e, loss, v: on_epoch(e, loss, v, k))
+                            on_epoch=lambda k, e, loss, v, stage: on_epoch(e, loss, v, k, stage))
     metrics = ("accuracy", "edit", "f1@10", "f1@25", "f1@50")
     rows = [[str(f["group"] or f["fold"]), *(f"{f['scores']['per_trial'][m]:.1f}" for m in metrics)]
             for f in rep["folds"]]

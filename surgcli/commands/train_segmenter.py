@@ -56,7 +56,8 @@ def train_segmenter_cli(
                           seed=seed, class_weight=class_weight, refit=refit, members=members)
     with epoch_progress("train", params.epochs) as on_epoch:
         model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
-                                     corrections=corrections, params=params, on_epoch=on_epoch)
+                                     corrections=corrections, params=params,
+                                     on_epoch=lambda e, loss, v, stage: on_epoch(e, loss, v, None, stage))
     tr = model.header["training"]
     best = ", ".join(f"{m['best_epoch']} of {m['epochs_run']}" for m in tr.get("members") or [tr])
     what = f"{arch} ({len(model.networks)} networks)" if len(model.networks) > 1 else arch

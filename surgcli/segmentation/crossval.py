@@ -76,7 +76,7 @@ def confusion(results: Sequence[tuple[str, dict, Any, np.ndarray]], data: Mappin
 def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: TrainParams | None = None,
              folds: Sequence[int] | None = None, info: Mapping[str, Mapping[str, Any]] | None = None,
              on_fold: Callable[[int, dict[str, Any]], None] | None = None,
-             on_epoch: Callable[[int, int, float, float | None], None] | None = None) -> dict[str, Any]:
+             on_epoch: Callable[[int, int, float, float | None, str], None] | None = None) -> dict[str, Any]:
     """Train and test one model per fold.
 
     Parameters
@@ -93,7 +93,8 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
     on_fold : callable, optional
         ``on_fold(fold, fold_report)`` after each fold.
     on_epoch : callable, optional
-        ``on_epoch(fold, epoch, loss, validation)``.
+        ``on_epoch(fold, epoch, loss, validation, stage)`` (``stage`` as for
+        :func:`~surgcli.segmentation.learn.train_model`).
 
     Returns
     -------
@@ -125,10 +126,10 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
             continue
         group = str(rows["group"].iloc[0]) if "group" in rows.columns else None
         tf = time.monotonic()
-        fold_epoch: Callable[[int, float, float | None], None] | None = None
+        fold_epoch: Callable[[int, float, float | None, str], None] | None = None
         if on_epoch is not None:
-            def fold_epoch(e: int, loss: float, v: float | None, k: int = k) -> None:
-                on_epoch(k, e, loss, v)
+            def fold_epoch(e: int, loss: float, v: float | None, stage: str, k: int = k) -> None:
+                on_epoch(k, e, loss, v, stage)
         def val_of(seed: int, train: list[str] = train, k: int = k, group: str | None = group) -> list[str]:
             return choose_validation(train, info, seed + k, exclude_group=group)
 

@@ -132,7 +132,8 @@ def train_segmenter_file(demos: str | os.PathLike[str], output: str | os.PathLik
                          splits: str | os.PathLike[str] | None = None, fold: int | None = None,
                          corrections: str | None = None, params: TrainParams | None = None,
                          card: dict[str, Any] | None = None,
-                         on_epoch: Callable[[int, float, float | None], None] | None = None) -> SegmenterModel:
+                         on_epoch: Callable[[int, float, float | None, str], None] | None = None
+                         ) -> SegmenterModel:
     """``surg train-segmenter``: train on a table (or one fold's training demos) and write the model.
 
     Raises
@@ -173,7 +174,8 @@ def crossval_file(demos: str | os.PathLike[str], splits: str | os.PathLike[str],
                   *, segments: str | os.PathLike[str] | None = None, corrections: str | None = None,
                   params: TrainParams | None = None, folds: Sequence[int] | None = None,
                   on_fold: Callable[[int, dict[str, Any]], None] | None = None,
-                  on_epoch: Callable[[int, int, float, float | None], None] | None = None) -> dict[str, Any]:
+                  on_epoch: Callable[[int, int, float, float | None, str], None] | None = None
+                  ) -> dict[str, Any]:
     """``surg crossval``: one model per fold, scores of its test fold, a JSON report."""
     p = params or TrainParams()
     s = read_splits(splits)

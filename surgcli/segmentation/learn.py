@@ -270,7 +270,7 @@ def score_predictions(model: SegmenterModel, data: Mapping[str, LabelledDemo]
 
 def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = None,
                 validation: Sequence[str] | Callable[[int], Sequence[str]] = (),
-                on_epoch: Callable[[int, float, float | None], None] | None = None,
+                on_epoch: Callable[[int, float, float | None, str], None] | None = None,
                 extra: Mapping[str, Any] | None = None) -> SegmenterModel:
     """Train a segmenter on ``data`` minus ``validation`` (which steers early stopping), then refit.
 
@@ -288,7 +288,9 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
         Demos of ``data`` held out for early stopping (a callable gives each
         member's from its seed); empty: train ``epochs`` epochs.
     on_epoch : callable, optional
-        ``on_epoch(epoch, loss, validation score or None)``.
+        ``on_epoch(epoch, loss, validation score or None, stage)``; ``stage`` names
+        the run: ``""`` (the early-stopped run of a single network), ``"refit"``,
+        ``"member 2/3"``, ``"member 2/3 refit"``.
     extra : mapping, optional
         Merged into the header's ``training`` record.
 
@@ -303,7 +305,8 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
     for i in range(p.members):
         seed = p.seed + i
         val = validation(seed) if callable(validation) else validation
-        runs_.append(_train_network(data, replace(p, seed=seed, members=1), list(val), on_epoch))
+        stage = f"member {i + 1}/{p.members}" if p.members > 1 else ""
+        runs_.append(_train_network(data, replace(p, seed=seed, members=1), list(val), on_epoch, stage))
     header, _, record = runs_[0]
     for h, _, _ in runs_[1:]:  # the refit makes every member's demos, normalisation and classes the same
         assert h["normalisation"] == header["normalisation"] and h["classes"] == header["classes"]
@@ -322,9 +325,15 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
 
 
 def _train_network(data: Mapping[str, LabelledDemo], p: TrainParams, validation: Sequence[str],
-                   on_epoch: Callable[[int, float, float | None], None] | None
+                   on_epoch: Callable[[int, float, float | None, str], None] | None, stage: str = ""
                    ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
     """One network: header (without ``training``), weights and its record (demos, seed, best epoch …)."""
+
+    def report(name: str) -> Callable[[int, float, float | None], None] | None:
+        if on_epoch is None:
+            return None
+        return lambda e, loss, v: on_epoch(e, loss, v, name)
+
     val = [d for d in validation if d in data]
     train_names = [d for d in sorted(data) if d not in set(val)]
     if not train_names:
@@ -343,13 +352,13 @@ def _train_network(data: Mapping[str, LabelledDemo], p: TrainParams, validation:
            "threads": p.threads, "schedule": p.schedule, "class_weight": p.class_weight}
     weights, history = tr.fit(_sequences(data, train_names, first), n_classes=len(first["classes"]),
                               epochs=p.epochs, validate=validate if val_data else None, every=p.every,
-                              patience=p.patience, on_epoch=on_epoch, **fit)
+                              patience=p.patience, on_epoch=report(stage), **fit)
     best = next((h for h in history if "best_epoch" in h), None)
     best_epoch = best["best_epoch"] if best else p.epochs
     if refit:  # the validation demos join; normalisation and classes of all the demos
         header = _header(p, data, final_names)
         weights, _ = tr.fit(_sequences(data, final_names, header), n_classes=len(header["classes"]),
-                            epochs=best_epoch, validate=None, on_epoch=on_epoch, **fit)
+                            epochs=best_epoch, validate=None, on_epoch=report(f"{stage} refit".strip()), **fit)
     record = {"demos": final_names, "validation_demos": val, "refit": refit, "seed": p.seed,
               "epochs_run": max(h.get("epoch", 0) for h in history), "best_epoch": best_epoch,
               "validation_score": best["best_val"] if best else None}

@@ -15,7 +15,7 @@ from tests.helpers import assert_one_error
 from tests.segmentation.fixtures import synthetic_demos, write_demos
 from tests.segmentation.test_model import _model
 
-TINY = ["--epochs", "6", "--channels", "8", "--rate-hz", "10"]
+TINY = ["--epochs", "6", "--channels", "8", "--rate-hz", "10", "--members", "1"]
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +147,7 @@ def test_fold_without_training_labels_is_exit_1(runner, demos, tmp_path):
 def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, tmp_path):
     pytest.importorskip("torch")
     out = tmp_path / "ens.npz"
-    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "2", "--seed", "3", *TINY])
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "2", "--seed", "3"])
     assert r.exit_code == 0, r.stderr
     assert "(2 networks)" in r.stderr
     m = M.load(out)
@@ -167,11 +167,31 @@ def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, t
     assert runner.invoke(app, ["splits", str(demos), "-o", str(splits)]).exit_code == 0
     rep = tmp_path / "r.json"
     r = runner.invoke(app, ["crossval", str(demos), "--splits", str(splits), "-o", str(rep), "--fold", "2",
-                            "--members", "2", *TINY])
+                            *TINY, "--members", "2"])
     assert r.exit_code == 0, r.stderr
     fold = json.loads(rep.read_text())["folds"][0]
     assert [x["seed"] for x in fold["members"]] == [0, 1] and fold["best_epoch"] == fold["members"][0]["best_epoch"]
-    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "2", "--no-refit", *TINY])
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "2", "--no-refit"])
     assert_one_error(r, 2, "members: an ensemble needs the refit")
-    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), "--members", "17", *TINY])
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "17"])
     assert_one_error(r, 2, "--members: expected")
+
+
+def test_the_epoch_bar_names_the_stage_and_a_refit_shows_no_validation_score(monkeypatch):
+    import io
+    import sys
+
+    from surgcli.commands._training import epoch_progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    with epoch_progress("train", 6) as update:
+        update(3, 0.5, 71.25, None, "member 2/3")
+        update(2, 0.25, None, None, "member 2/3 refit")
+    text = err.getvalue()
+    assert "train member 2/3 refit epoch 2 loss 0.250" in text
+    assert "refit epoch 2 loss 0.250 val" not in text  # the refit has no validation score

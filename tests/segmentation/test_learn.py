@@ -14,7 +14,7 @@ from tests.segmentation.fixtures import synthetic_demos
 
 torch = pytest.importorskip("torch")
 
-TINY = TrainParams(channels=8, stages=2, layers=4, epochs=12, every=4, patience=2, lr=1e-2, rate_hz=10.0)
+TINY = TrainParams(channels=8, stages=2, layers=4, epochs=12, every=4, patience=2, lr=1e-2, rate_hz=10.0, members=1)
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_refit_is_a_run_on_all_training_demos_as_long_as_the_best_epoch(data):
 
 def test_normalisation_comes_from_the_training_demos_only(data):
     train = {k: v for k, v in data.items() if k.startswith("Task_A")}
-    m = train_model(train, TrainParams(channels=4, stages=1, layers=2, epochs=1))
+    m = train_model(train, TrainParams(channels=4, stages=1, layers=2, epochs=1, members=1))
     x = np.concatenate([v.x for v in train.values()]).astype(np.float64)
     np.testing.assert_allclose(m.header["normalisation"]["mean"], x.mean(axis=0), rtol=1e-6, atol=1e-9)
 
@@ -90,8 +90,11 @@ def test_a_fold_without_training_labels_is_a_data_error(data):
 def test_an_ensemble_is_its_members_each_trained_alone(data):
     train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
     names = sorted(train)
+    stages = []
     ens = train_model(train, TrainParams(**{**TINY.__dict__, "members": 2}),
-                      validation=lambda seed: choose_validation(names, None, seed))
+                      validation=lambda seed: choose_validation(names, None, seed),
+                      on_epoch=lambda e, loss, v, stage: stages.append(stage))
+    assert list(dict.fromkeys(stages)) == ["member 1/2", "member 1/2 refit", "member 2/2", "member 2/2 refit"]
     assert len(ens.networks) == 2 and ens.header["version"] == 2 and ens.header["members"] == 2
     members = ens.header["training"]["members"]
     assert [m["seed"] for m in members] == [0, 1]
