@@ -62,8 +62,8 @@ def main() -> int:
         n = sum(len(x) for x in xs)
         with threadpool_limits(1):
             t_np = _best(lambda: [model.probabilities(x, 30.0) for x in xs])
-        print(f"{n} frames in {len(xs)} demos; model {model_name} ({model.header['arch']['name']}, "
-              f"{model.rate_hz:g} Hz internal)")
+        print(f"{n} frames in {len(xs)} demos; model {model_name} ({len(model.networks)} × "
+              f"{model.header['arch']['name']}, {model.rate_hz:g} Hz internal)")
         print(f"numpy forward, 1 thread:        {n / t_np:12,.0f} frames/s")
         try:
             import torch
@@ -73,14 +73,17 @@ def main() -> int:
             torch = None
         if torch is not None:
             torch.set_num_threads(1)
-            m = build(model.header["arch"], len(model.header["features"]["names"]), len(model.classes)).eval()
-            m.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
+            nets = []
+            for w in model.networks:  # every member of an ensemble, as the numpy pass runs them all
+                m = build(model.header["arch"], len(model.header["features"]["names"]), len(model.classes)).eval()
+                m.load_state_dict({k: torch.from_numpy(v) for k, v in w.items()})
+                nets.append(m)
             seqs = [torch.from_numpy(feat.pool(model.normalise(x), model.stride(30.0)))[None] for x in xs]
 
             def run_torch() -> None:
                 with torch.no_grad():
                     for s in seqs:
-                        torch.softmax(m(s, torch.tensor([s.shape[1]]))[-1], -1)
+                        sum(torch.softmax(m(s, torch.tensor([s.shape[1]]))[-1], -1) for m in nets)
 
             t_t = _best(run_torch)
             print(f"torch forward, 1 thread:        {n / t_t:12,.0f} frames/s   numpy/torch speed ratio "

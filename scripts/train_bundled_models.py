@@ -40,12 +40,17 @@ def model_name(task: str) -> str:
     return "jigsaws-" + task.lower().replace("_", "-")
 
 
+def _members(task: str) -> str:
+    k = TrainParams(**TASK_PARAMS.get(task, {})).members
+    return f"an ensemble of {k} networks (seeds 0-{k - 1}, each with its own validation user), each " if k > 1 else ""
+
+
 def card(task: str, report: Path | None) -> dict:
     c = {"data": f"JIGSAWS {task}: kinematics and transcriptions of the trials in jigsaws-full (subjects B-I "
                  "except F, withheld; release transcriptions, no corrections)",
          "terms": TERMS, "cite": CITE,
-         "protocol": "trained on all labelled trials (early stopping on one user's trials picks the number of "
-                     "epochs, then a refit on every trial for that many); scores from "
+         "protocol": f"{_members(task)}trained on all labelled trials (early stopping on one user's trials "
+                     "picks the number of epochs, then a refit on every trial for that many); scores from "
                      "leave-one-user-out cross-validation over the users present, kinematics only, "
                      "each trial cropped to its labelled range"
                      + "".join(f"; {k} {v}" for k, v in TASK_PARAMS.get(task, {}).items())}
@@ -84,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             m = train_segmenter_file(demos, out, card=card(task, scores.get(task)),
                                      params=TrainParams(**TASK_PARAMS.get(task, {})))
         tr = m.header["training"]
-        print(f"{out}: {len(tr['demos'])} demos, best epoch {tr['best_epoch']}, {tr['seconds']} s, "
+        best = ", ".join(str(r["best_epoch"]) for r in tr.get("members") or [tr])
+        print(f"{out}: {len(tr['demos'])} demos, {len(m.networks)} networks, best epoch {best}, {tr['seconds']} s, "
               f"{out.stat().st_size / 1e6:.2f} MB", file=sys.stderr)
     return 0
 

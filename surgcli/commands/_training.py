@@ -38,12 +38,13 @@ def class_weight_option() -> Any:
 
 def refit_option() -> Any:
     return typer.Option("--refit/--no-refit", help="After early stopping, train again from the start on all the "
-                        "training demos (validation user included) for the best epoch's number of epochs [refit].")
+                        "training demos (validation user included) for the best epoch's number of epochs; an ensemble "
+                        "(--members above 1) needs it [refit].")
 
 
 def members_option() -> Any:
     return typer.Option("--members", metavar="N", help="Networks in the model, trained from seeds SEED, SEED+1 … "
-                        "(each with its own validation user); their probabilities are averaged [1].")
+                        "(each with its own validation user); their probabilities are averaged [3].")
 
 
 def train_params(**given: Any) -> Any:

@@ -108,7 +108,7 @@ class TrainParams:
     dual: bool = False
     class_weight: float = 0.0
     refit: bool = True
-    members: int = 1
+    members: int = 3
 
     def __post_init__(self) -> None:
         if self.features not in feat.FEATURE_SETS:

@@ -189,3 +189,23 @@ def test_card_of_an_ensemble_names_its_members():
                               "members": [{"seed": 5, "best_epoch": 20}, {"seed": 6, "best_epoch": 15}]}
     text = M.card_text(ens.header)
     assert "ensemble: 2 networks (seeds 5, 6; best epochs 20, 15)" in text and "v2" in text
+
+
+@pytest.mark.parametrize("name, task", [("jigsaws-suturing", "Suturing"), ("jigsaws-knot-tying", "Knot_Tying")])
+def test_bundled_models_label_real_trials_they_were_trained_on(shared_data, name, task):
+    """A check of the shipped file, not of generalisation (that is the LOUO of docs/segmentation.md): weights,
+    normalisation and feature order of the bundled ensemble still reproduce the labels of three of its trials."""
+    from surgcli.ingest import ingest
+    from tests.conftest import need_shared
+
+    if not (M.MODELS_DIR / f"{name}.npz").exists():
+        pytest.skip("no bundled model in this tree")
+    folder = need_shared(shared_data / "jigsaws-full" / task / "kinematics" / "AllGestures")
+    files = sorted(p for p in folder.glob("*.txt") if p.stat().st_size)[:3]
+    m = M.load(name)
+    df = ingest(files).df
+    for demo, g in df.groupby("demo"):
+        g = g.reset_index(drop=True)
+        pred = np.array(m.classes)[m.predict_demo(g).argmax(axis=1)]
+        ok = g["gesture"].notna().to_numpy()
+        assert (pred[ok] == g["gesture"].to_numpy()[ok]).mean() > 0.85, demo
