@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from surgcli.commands._common import check_outputs, fail, handle_errors
+from surgcli.commands._scale import execution, jobs_option
 from surgcli.commands._training import (
     arch_option,
     channels_option,
@@ -44,6 +45,7 @@ def crossval_cli(
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
     members: Annotated[int | None, members_option()] = None,
+    jobs: Annotated[int, jobs_option("networks (every member of every fold)")] = 1,
 ) -> None:
     """Cross-validate: accuracy, edit, F1@10/25/50 per fold and mean ± sd, per-trial averaged and pooled."""
     from surgcli.commands._domains import DOMAINS
@@ -61,10 +63,15 @@ def crossval_cli(
                          + f"; best epoch {', '.join(str(m['best_epoch']) for m in f.get('members') or [f])}, "
                          f"{f['seconds']} s\n")
 
-    with epoch_progress("crossval", params.epochs) as on_epoch:
-        rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
-                            folds=fold or None, on_fold=on_fold,
-                            on_epoch=lambda k, e, loss, v, stage: on_epoch(e, loss, v, k, stage))
+    if jobs != 1:  # networks in worker processes: a bar over finished networks, not epochs
+        with execution("crossval: networks", jobs) as run:
+            rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
+                                folds=fold or None, on_fold=on_fold, execution=run)
+    else:
+        with epoch_progress("crossval", params.epochs) as on_epoch:
+            rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
+                                folds=fold or None, on_fold=on_fold,
+                                on_epoch=lambda k, e, loss, v, stage: on_epoch(e, loss, v, k, stage))
     metrics = ("accuracy", "edit", "f1@10", "f1@25", "f1@50")
     rows = [[str(f["group"] or f["fold"]), *(f"{f['scores']['per_trial'][m]:.1f}" for m in metrics)]
             for f in rep["folds"]]

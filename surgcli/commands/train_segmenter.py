@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from surgcli.commands._common import check_outputs, handle_errors
+from surgcli.commands._scale import execution, jobs_option
 from surgcli.commands._training import (
     arch_option,
     channels_option,
@@ -47,6 +48,7 @@ def train_segmenter_cli(
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
     members: Annotated[int | None, members_option()] = None,
+    jobs: Annotated[int, jobs_option("the ensemble's networks")] = 1,
 ) -> None:
     """Learn gestures from labelled demonstrations; early stopping on a validation user of the training set."""
     from surgcli.segmentation.files import train_segmenter_file
@@ -54,10 +56,15 @@ def train_segmenter_cli(
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
                           seed=seed, class_weight=class_weight, refit=refit, members=members)
-    with epoch_progress("train", params.epochs) as on_epoch:
-        model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
-                                     corrections=corrections, params=params,
-                                     on_epoch=lambda e, loss, v, stage: on_epoch(e, loss, v, None, stage))
+    if jobs != 1:  # networks in worker processes: a bar over finished networks, not epochs
+        with execution("train: networks", jobs) as run:
+            model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
+                                         corrections=corrections, params=params, execution=run)
+    else:
+        with epoch_progress("train", params.epochs) as on_epoch:
+            model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
+                                         corrections=corrections, params=params,
+                                         on_epoch=lambda e, loss, v, stage: on_epoch(e, loss, v, None, stage))
     tr = model.header["training"]
     best = ", ".join(f"{m['best_epoch']} of {m['epochs_run']}" for m in tr.get("members") or [tr])
     what = f"{arch} ({len(model.networks)} networks)" if len(model.networks) > 1 else arch

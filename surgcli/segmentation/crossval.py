@@ -19,6 +19,7 @@ truth, columns: prediction).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
@@ -28,13 +29,18 @@ import numpy as np
 
 from surgcli.errors import DataError
 from surgcli.evaluation.segments import DemoCounts, pool, scores_from_counts
+from surgcli.parallel import Execution, imap_items
 from surgcli.segmentation.learn import (
     LabelledDemo,
+    NetworkJob,
     TrainParams,
+    assemble_model,
     choose_validation,
     class_order,
+    network_jobs,
+    runs_in_parallel,
     score_predictions,
-    train_model,
+    train_network,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -76,7 +82,8 @@ def confusion(results: Sequence[tuple[str, dict, Any, np.ndarray]], data: Mappin
 def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: TrainParams | None = None,
              folds: Sequence[int] | None = None, info: Mapping[str, Mapping[str, Any]] | None = None,
              on_fold: Callable[[int, dict[str, Any]], None] | None = None,
-             on_epoch: Callable[[int, int, float, float | None, str], None] | None = None) -> dict[str, Any]:
+             on_epoch: Callable[[int, int, float, float | None, str], None] | None = None,
+             execution: Execution | None = None) -> dict[str, Any]:
     """Train and test one model per fold.
 
     Parameters
@@ -94,7 +101,12 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
         ``on_fold(fold, fold_report)`` after each fold.
     on_epoch : callable, optional
         ``on_epoch(fold, epoch, loss, validation, stage)`` (``stage`` as for
-        :func:`~surgcli.segmentation.learn.train_model`).
+        :func:`~surgcli.segmentation.learn.train_model`); not called in parallel.
+    execution : Execution, optional
+        With ``jobs`` > 1 every network of every fold (folds × members) is a
+        task for that many worker processes; the scores are the same as in
+        one process, and each fold's ``seconds`` is then the sum of its
+        networks' training times.
 
     Returns
     -------
@@ -115,7 +127,7 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
         fold_ids = [f for f in fold_ids if f in set(folds)]
     if not fold_ids:
         raise DataError("splits: no fold to run")
-    reports: list[dict[str, Any]] = []
+    plans = []
     for k in fold_ids:
         rows = splits[splits["fold"] == k]
         train = [d for d in rows.loc[rows["role"] == "train", "demo"].astype(str) if d in data]
@@ -125,15 +137,16 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
         if not test:
             continue
         group = str(rows["group"].iloc[0]) if "group" in rows.columns else None
-        tf = time.monotonic()
-        fold_epoch: Callable[[int, float, float | None, str], None] | None = None
-        if on_epoch is not None:
-            def fold_epoch(e: int, loss: float, v: float | None, stage: str, k: int = k) -> None:
-                on_epoch(k, e, loss, v, stage)
+
         def val_of(seed: int, train: list[str] = train, k: int = k, group: str | None = group) -> list[str]:
             return choose_validation(train, info, seed + k, exclude_group=group)
 
-        model = train_model({d: data[d] for d in train}, p, validation=val_of, on_epoch=fold_epoch)
+        plans.append((k, group, train, test, network_jobs(p, val_of)))
+    reports: list[dict[str, Any]] = []
+
+    def finish(k: int, group: str | None, train: list[str], test: list[str],
+               nets: Sequence[tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]], seconds: float) -> None:
+        model = assemble_model({d: data[d] for d in train}, p, nets, seconds=seconds)
         record = model.header["training"]
         res = score_predictions(model, {d: data[d] for d in test})
         seen = {str(v) for d in test for v in data[d].labels if v is not None}
@@ -143,16 +156,41 @@ def crossval(data: Mapping[str, LabelledDemo], splits: pd.DataFrame, params: Tra
         rep = {"fold": k, "group": group, "test": test, "validation": record["validation_demos"],
                "best_epoch": record["best_epoch"], "validation_score": record["validation_score"],
                **({"members": record["members"]} if "members" in record else {}),
-               "seconds": round(time.monotonic() - tf, 1), "scores": _summaries(res),
+               "seconds": round(seconds, 1), "scores": _summaries(res),
                "confusion": {"classes": classes, "matrix": confusion(res, data, classes).tolist()},
                "per_demo": [{"demo": d, **{m: round(sc[m], 2) for m in METRICS}, "counts": _counts_dict(c)}
                             for d, sc, c, _ in res]}
         reports.append(rep)
         if on_fold is not None:
             on_fold(k, rep)
+
+    if runs_in_parallel(execution, sum(len(jobs) for *_, jobs in plans)):
+        tasks = [(train, job) for _, _, train, _, jobs in plans for job in jobs]
+        stream = imap_items(functools.partial(_fold_network, data), tasks, execution,
+                            describe=lambda t: t[1].stage or "network")
+        for k, group, train, test, jobs in plans:
+            nets = [next(stream) for _ in jobs]
+            finish(k, group, train, test, nets, seconds=sum(r["seconds"] for _, _, r in nets))
+    else:
+        for k, group, train, test, jobs in plans:
+            tf = time.monotonic()
+            fold_epoch: Callable[[int, float, float | None, str], None] | None = None
+            if on_epoch is not None:
+                def fold_epoch(e: int, loss: float, v: float | None, stage: str, k: int = k) -> None:
+                    on_epoch(k, e, loss, v, stage)
+            sub = {d: data[d] for d in train}
+            nets = [train_network(sub, job, fold_epoch) for job in jobs]
+            finish(k, group, train, test, nets, seconds=time.monotonic() - tf)
     if not reports:
         raise DataError("splits: no fold has a labelled test demo")
     return {**merge_folds(reports), "seconds": round(time.monotonic() - t0, 1)}
+
+
+def _fold_network(data: Mapping[str, LabelledDemo], task: tuple[list[str], NetworkJob]
+                  ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+    """One network of one fold (a worker task): trained on the fold's training demos."""
+    train, job = task
+    return train_network({d: data[d] for d in train}, job)
 
 
 def _counts_dict(c: DemoCounts) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from surgcli.errors import DataError, UsageError
 from surgcli.io import atomic_output, is_stdio
+from surgcli.parallel import Execution
 from surgcli.segmentation import features as feat
 from surgcli.segmentation import splits as sp
 from surgcli.segmentation.corrections import load_corrections
@@ -132,8 +133,8 @@ def train_segmenter_file(demos: str | os.PathLike[str], output: str | os.PathLik
                          splits: str | os.PathLike[str] | None = None, fold: int | None = None,
                          corrections: str | None = None, params: TrainParams | None = None,
                          card: dict[str, Any] | None = None,
-                         on_epoch: Callable[[int, float, float | None, str], None] | None = None
-                         ) -> SegmenterModel:
+                         on_epoch: Callable[[int, float, float | None, str], None] | None = None,
+                         execution: Execution | None = None) -> SegmenterModel:
     """``surg train-segmenter``: train on a table (or one fold's training demos) and write the model.
 
     Raises
@@ -163,7 +164,7 @@ def train_segmenter_file(demos: str | os.PathLike[str], output: str | os.PathLik
     names = sorted(data)
     extra = {**labels, "source": str(demos), "splits": str(splits) if splits else None, "fold": fold}
     model = train_model(data, p, validation=lambda seed: choose_validation(names, info, seed, exclude_group=group),
-                        on_epoch=on_epoch, extra=extra)
+                        on_epoch=on_epoch, extra=extra, execution=execution)
     if card:
         model.header["card"] = card
     model.save(output)
@@ -174,13 +175,13 @@ def crossval_file(demos: str | os.PathLike[str], splits: str | os.PathLike[str],
                   *, segments: str | os.PathLike[str] | None = None, corrections: str | None = None,
                   params: TrainParams | None = None, folds: Sequence[int] | None = None,
                   on_fold: Callable[[int, dict[str, Any]], None] | None = None,
-                  on_epoch: Callable[[int, int, float, float | None, str], None] | None = None
-                  ) -> dict[str, Any]:
+                  on_epoch: Callable[[int, int, float, float | None, str], None] | None = None,
+                  execution: Execution | None = None) -> dict[str, Any]:
     """``surg crossval``: one model per fold, scores of its test fold, a JSON report."""
     p = params or TrainParams()
     s = read_splits(splits)
     data, info, labels = load_labelled(demos, p, segments, corrections)
-    rep = crossval(data, s, p, folds=folds, info=info, on_fold=on_fold, on_epoch=on_epoch)
+    rep = crossval(data, s, p, folds=folds, info=info, on_fold=on_fold, on_epoch=on_epoch, execution=execution)
     report = {"demonstrations": str(demos), "splits": str(splits), "splits_hash": sp.splits_hash(s),
               **labels, "corrections_used": labels["corrections"]["name"] if labels["corrections"] else
               "none (release labels as-is)",

@@ -13,6 +13,7 @@ test fold) every few epochs and keeps the best weights.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -23,6 +24,7 @@ import numpy as np
 
 from surgcli.errors import DataError, UsageError
 from surgcli.evaluation.segments import runs, score_demo
+from surgcli.parallel import Execution, map_items, resolve_jobs, resolve_scheduler
 from surgcli.segmentation import features as feat
 from surgcli.segmentation import train as tr
 from surgcli.segmentation.common import demo_slices
@@ -132,7 +134,7 @@ class TrainParams:
             raise UsageError(f"members: expected at most 16 networks, got {self.members}", param="members")
         if self.members > 1 and not self.refit:
             raise UsageError("members: an ensemble needs the refit (every network trained on all the demos, so they "
-                             "share one normalisation and class list); drop --no-refit or use one member",
+                             "share one normalisation and class list); keep the refit on or train one member",
                              param="members")
         if not 0 <= self.dropout < 1:
             raise UsageError(f"dropout: expected a value in [0, 1), got {self.dropout}", param="dropout")
@@ -268,10 +270,48 @@ def score_predictions(model: SegmenterModel, data: Mapping[str, LabelledDemo]
     return out
 
 
+@dataclass(frozen=True)
+class NetworkJob:
+    """One network of a model to train (a member of an ensemble, or the only one).
+
+    Attributes
+    ----------
+    params : TrainParams
+        The model's settings with this network's seed (``members`` 1).
+    validation : tuple of str
+        Its early-stopping demos.
+    stage : str
+        Its name in progress reports: ``""`` or ``"member 2/3"``.
+    """
+
+    params: TrainParams
+    validation: tuple[str, ...]
+    stage: str = ""
+
+
+def network_jobs(params: TrainParams, validation: Sequence[str] | Callable[[int], Sequence[str]] = ()
+                 ) -> list[NetworkJob]:
+    """The networks of a model: member ``i`` from seed ``seed + i``, with its validation demos."""
+    out = []
+    for i in range(params.members):
+        seed = params.seed + i
+        val = validation(seed) if callable(validation) else validation
+        out.append(NetworkJob(replace(params, seed=seed, members=1), tuple(val),
+                              f"member {i + 1}/{params.members}" if params.members > 1 else ""))
+    return out
+
+
+def runs_in_parallel(execution: Execution | None, n_jobs: int) -> bool:
+    """Whether ``execution`` sends ``n_jobs`` networks to worker processes (or a scheduler)."""
+    if execution is None or n_jobs < 2:
+        return False
+    return resolve_jobs(execution.jobs) > 1 or resolve_scheduler(execution.scheduler) is not None
+
+
 def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = None,
                 validation: Sequence[str] | Callable[[int], Sequence[str]] = (),
                 on_epoch: Callable[[int, float, float | None, str], None] | None = None,
-                extra: Mapping[str, Any] | None = None) -> SegmenterModel:
+                extra: Mapping[str, Any] | None = None, execution: Execution | None = None) -> SegmenterModel:
     """Train a segmenter on ``data`` minus ``validation`` (which steers early stopping), then refit.
 
     With ``params.refit`` (the default) and validation demos, the best epoch of
@@ -290,9 +330,14 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
     on_epoch : callable, optional
         ``on_epoch(epoch, loss, validation score or None, stage)``; ``stage`` names
         the run: ``""`` (the early-stopped run of a single network), ``"refit"``,
-        ``"member 2/3"``, ``"member 2/3 refit"``.
+        ``"member 2/3"``, ``"member 2/3 refit"``. Not called when the members
+        train in worker processes.
     extra : mapping, optional
         Merged into the header's ``training`` record.
+    execution : Execution, optional
+        With ``jobs`` > 1 the members train in that many worker processes
+        (``execution.progress`` counts finished networks); each network is the
+        same, bit for bit, as when trained here.
 
     Raises
     ------
@@ -301,27 +346,47 @@ def train_model(data: Mapping[str, LabelledDemo], params: TrainParams | None = N
     """
     p = params or TrainParams()
     t0 = time.monotonic()
-    runs_ = []
-    for i in range(p.members):
-        seed = p.seed + i
-        val = validation(seed) if callable(validation) else validation
-        stage = f"member {i + 1}/{p.members}" if p.members > 1 else ""
-        runs_.append(_train_network(data, replace(p, seed=seed, members=1), list(val), on_epoch, stage))
-    header, _, record = runs_[0]
-    for h, _, _ in runs_[1:]:  # the refit makes every member's demos, normalisation and classes the same
+    jobs = network_jobs(p, validation)
+    if runs_in_parallel(execution, len(jobs)):
+        runs_ = list(map_items(functools.partial(train_network, data), jobs, execution,
+                               describe=lambda j: j.stage or "network"))
+    else:
+        runs_ = [train_network(data, j, on_epoch) for j in jobs]
+    return assemble_model(data, p, runs_, seconds=time.monotonic() - t0, extra=extra)
+
+
+def assemble_model(data: Mapping[str, LabelledDemo], params: TrainParams,
+                   runs: Sequence[tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]],
+                   seconds: float, extra: Mapping[str, Any] | None = None) -> SegmenterModel:
+    """One model from its trained networks (:func:`train_network` results, in member order)."""
+    p = params
+    header, _, first = runs[0]
+    header = dict(header)
+    for h, _, _ in runs[1:]:  # the refit makes every member's demos, normalisation and classes the same
         assert h["normalisation"] == header["normalisation"] and h["classes"] == header["classes"]
-    final_names = record.pop("demos")
+    record = {k: v for k, v in first.items() if k not in ("demos", "seconds")}
+    final_names = first["demos"]
     header["training"] = {
         "demos": final_names, **record,
         "data_sha256": data_hash({d: data[d] for d in final_names}),
         "epochs": p.epochs, "params": {k: getattr(p, k) for k in TrainParams.__dataclass_fields__},
-        "seconds": round(time.monotonic() - t0, 1), **(extra or {}),
+        "seconds": round(seconds, 1), **(extra or {}),
     }
     if p.members > 1:
         header.update(version=2, members=p.members)
         header["training"]["members"] = [{k: v for k, v in r.items() if k not in ("demos", "refit")}
-                                         for _, _, r in runs_]
-    return SegmenterModel(header=header, networks=[w for _, w, _ in runs_])
+                                         for _, _, r in runs]
+    return SegmenterModel(header=header, networks=[w for _, w, _ in runs])
+
+
+def train_network(data: Mapping[str, LabelledDemo], job: NetworkJob,
+                  on_epoch: Callable[[int, float, float | None, str], None] | None = None
+                  ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+    """One network: header (without ``training``), weights and its record (demos, seed, best epoch …)."""
+    t0 = time.monotonic()
+    header, weights, record = _train_network(data, job.params, job.validation, on_epoch, job.stage)
+    record["seconds"] = round(time.monotonic() - t0, 1)
+    return header, weights, record
 
 
 def _train_network(data: Mapping[str, LabelledDemo], p: TrainParams, validation: Sequence[str],

@@ -195,3 +195,18 @@ def test_the_epoch_bar_names_the_stage_and_a_refit_shows_no_validation_score(mon
     text = err.getvalue()
     assert "train member 2/3 refit epoch 2 loss 0.250" in text
     assert "refit epoch 2 loss 0.250 val" not in text  # the refit has no validation score
+
+
+def test_jobs_trains_the_same_networks_in_worker_processes(runner, demos, tmp_path):
+    pytest.importorskip("torch")
+    one, two = tmp_path / "one.npz", tmp_path / "two.npz"
+    for out, jobs in ((one, "1"), (two, "2")):
+        r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "2",
+                                "--jobs", jobs])
+        assert r.exit_code == 0, r.stderr
+    a, b = M.load(one), M.load(two)
+    for x, y in zip(a.networks, b.networks, strict=True):
+        for k in x:
+            np.testing.assert_array_equal(x[k], y[k])
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(one), *TINY, "--jobs", "-1"])
+    assert r.exit_code == 2

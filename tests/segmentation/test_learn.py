@@ -117,3 +117,33 @@ def test_an_ensemble_without_the_refit_is_refused():
         TrainParams(members=3, refit=False)
     with pytest.raises(UsageError, match="members: expected >= 1"):
         TrainParams(members=0)
+
+
+def test_members_in_worker_processes_are_the_networks_trained_here(data):
+    from surgcli.parallel import Execution
+
+    train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
+    names = sorted(train)
+    p = TrainParams(**{**TINY.__dict__, "members": 2})
+    here = train_model(train, p, validation=lambda seed: choose_validation(names, None, seed))
+    there = train_model(train, p, validation=lambda seed: choose_validation(names, None, seed),
+                        execution=Execution(jobs=2))
+    for a, b in zip(here.networks, there.networks, strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+    drop = ("seconds",)
+    assert ([{k: v for k, v in m.items() if k not in drop} for m in here.header["training"]["members"]]
+            == [{k: v for k, v in m.items() if k not in drop} for m in there.header["training"]["members"]])
+
+
+def test_crossval_in_worker_processes_scores_as_in_one(data):
+    from surgcli.parallel import Execution
+
+    splits, _ = make_splits(sorted(data), "louo")
+    p = TrainParams(**{**TINY.__dict__, "members": 2})
+    one = crossval(data, splits, p, folds=[1, 2])
+    many = crossval(data, splits, p, folds=[1, 2], execution=Execution(jobs=2))
+    for a, b in zip(one["folds"], many["folds"], strict=True):
+        assert a["per_demo"] == b["per_demo"] and a["validation"] == b["validation"]
+        assert [m["best_epoch"] for m in a["members"]] == [m["best_epoch"] for m in b["members"]]
+    assert one["overall"] == many["overall"]
