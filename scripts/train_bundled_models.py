@@ -1,7 +1,7 @@
 """Train the bundled gesture segmenters (surgcli/models/jigsaws-<task>.npz), one per task of jigsaws-full.
 
     python scripts/train_bundled_models.py ../shared/data/jigsaws-full [--task Suturing] \
-        [--scores Suturing=report.json ...]
+        [--scores Suturing=report.json ...] [--jobs 2]
 
 Needs ``surgcli[learn]``. Each model is trained with the default TrainParams (and TASK_PARAMS) on every
 labelled trial of its task (early stopping on one user's trials picks the number of epochs; the refit then trains on
@@ -17,8 +17,10 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from surgcli.ingest import ingest
+from surgcli.parallel import Execution
 from surgcli.segmentation.files import train_segmenter_file
 from surgcli.segmentation.learn import TrainParams
 from surgcli.segmentation.model import MODELS_DIR, load
@@ -33,7 +35,7 @@ TERMS = ("trained on JIGSAWS (JHU / Intuitive Surgical), distributed under its r
 
 #: Training settings per task beyond the defaults, chosen by LOUO (docs/segmentation.md): Suturing's
 #: class-weighted loss scored better on all five metrics over seeds 0-2; Knot_Tying's scored worse.
-TASK_PARAMS: dict[str, dict[str, float]] = {"Suturing": {"class_weight": 0.5}}
+TASK_PARAMS: dict[str, dict[str, Any]] = {"Suturing": {"class_weight": 0.5}}
 
 
 def model_name(task: str) -> str:
@@ -45,8 +47,9 @@ def _members(task: str) -> str:
     return f"an ensemble of {k} networks (seeds 0-{k - 1}, each with its own validation user), each " if k > 1 else ""
 
 
-def card(task: str, report: Path | None) -> dict:
-    c = {"data": f"JIGSAWS {task}: kinematics and transcriptions of the trials in jigsaws-full (subjects B-I "
+def card(task: str, report: Path | None) -> dict[str, Any]:
+    c: dict[str, Any] = {
+         "data": f"JIGSAWS {task}: kinematics and transcriptions of the trials in jigsaws-full (subjects B-I "
                  "except F, withheld; release transcriptions, no corrections)",
          "terms": TERMS, "cite": CITE,
          "protocol": f"{_members(task)}trained on all labelled trials (early stopping on one user's trials "
@@ -70,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scores", action="append", default=[], help="TASK=crossval report.json for the card")
     ap.add_argument("--card-only", action="store_true", help="rewrite the cards of the existing models")
     ap.add_argument("--out", type=Path, default=MODELS_DIR)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes over each model's networks")
     a = ap.parse_args(argv)
     scores = {k: Path(v) for k, v in (s.split("=", 1) for s in a.scores)}
     tasks = a.task or sorted(p.name for p in a.root.iterdir() if (p / "kinematics" / "AllGestures").is_dir())
@@ -87,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
             t = ingest(files)
             write_table(t.df, t.meta, demos)
             m = train_segmenter_file(demos, out, card=card(task, scores.get(task)),
-                                     params=TrainParams(**TASK_PARAMS.get(task, {})))
+                                     params=TrainParams(**TASK_PARAMS.get(task, {})),
+                                     execution=Execution(jobs=a.jobs))
         tr = m.header["training"]
         best = ", ".join(str(r["best_epoch"]) for r in tr.get("members") or [tr])
         print(f"{out}: {len(tr['demos'])} demos, {len(m.networks)} networks, best epoch {best}, {tr['seconds']} s, "
