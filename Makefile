@@ -83,6 +83,7 @@ test: $(VENV)/.installed
 lint: $(VENV)/.installed
 	$(BIN)/ruff check surgcli tests benchmarks scripts
 	$(BIN)/mypy surgcli
+	$(BIN)/mypy --explicit-package-bases benchmarks scripts/train_bundled_models.py scripts/dmp_chains.py
 
 bench: $(VENV)/.installed
 	$(BIN)/pip install --quiet -e '.[dev,bench]'

@@ -215,6 +215,8 @@ def make_dvrk(path: Path, n: int, ros1: bool) -> int:
     with writer as w:  # type: ignore[attr-defined]
         c1 = w.add_connection("/PSM1/measured_cp", "geometry_msgs/msg/PoseStamped", typestore=ts)
         c2 = w.add_connection("/PSM1/jaw/measured_js", "sensor_msgs/msg/JointState", typestore=ts)
+        m1: bytes | memoryview
+        m2: bytes | memoryview
         for k in range(n):
             st = t0 + k * 1_000_000
             sec, nsec = divmod(st, 1_000_000_000)

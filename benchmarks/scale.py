@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,8 +127,8 @@ def make_rlds(root: Path, gigabytes: float, episodes_per_shard: int = 24, steps:
     size = shard.stat().st_size
     k = int(np.ceil(gigabytes * 1e9 / size))
     root.mkdir(parents=True)
-    for s in range(k):
-        shutil.copyfile(shard, root / f"synth-train.tfrecord-{s:05d}-of-{k:05d}")
+    for i in range(k):
+        shutil.copyfile(shard, root / f"synth-train.tfrecord-{i:05d}-of-{k:05d}")
     shutil.copyfile(one / "features.json", root / "features.json")
     info = json.loads((one / "dataset_info.json").read_text())
     info["splits"][0]["shardLengths"] = [str(episodes_per_shard)] * k
@@ -358,7 +359,7 @@ def main() -> None:
         print(f"  reference, 16 CPU-bound pure-Python items: 1 job {one:.2f} s, 2 jobs {two:.2f} s = "
               f"{one / two:.2f}x (what 2 jobs can gain on this machine right now)")
         print(f"\n{'command':<10} {'run':<16} {'wall s':>8} {'speed-up':>9} {'main CPU s':>11}  same output as 1 job")
-        first = {}
+        first: dict[str, Any] = {}
         for cmd, label, sec, cpu, same in rows:
             first.setdefault(cmd, sec)
             print(f"{cmd:<10} {label:<16} {sec:8.2f} {first[cmd] / sec:8.2f}x {cpu:11.2f}  {same}")

@@ -20,8 +20,10 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from surgcli.evaluation.segments import boundaries, evaluate_segments, match_boundaries
 from surgcli.ingest import ingest
@@ -57,7 +59,8 @@ def _rate(fn, repeat: int = 5) -> float:
 def throughput() -> None:
     sample = ingest([REPO / "sample_data" / "jigsaws"]).df
     clamp = read_table(REPO / "sample_data" / "segment" / "clamp.parquet").df
-    rows = [("annotations", sample, {}), ("motion", sample, {}), ("phases", clamp, {"gripper": "state_3"})]
+    rows: list[tuple[str, pd.DataFrame, dict[str, Any]]] = [
+        ("annotations", sample, {}), ("motion", sample, {}), ("phases", clamp, {"gripper": "state_3"})]
     root = _shared_jigsaws()
     if root is not None:
         rows.append(("motion (real JIGSAWS)", ingest([root]).df, {}))
@@ -149,9 +152,9 @@ def quality() -> None:
     print(line)
     held = [ours[d]["boundary_f1"] for d in ours if d not in TUNING]
     print(f"held-out mean motion F1 {np.mean(held):.3f}; motion / naive F1 = "
-          f"{np.mean(means['ours']) / max(np.mean(means['naive']), 1e-9):.2f}x")
+          f"{np.mean(means['ours']) / max(float(np.mean(means['naive'])), 1e-9):.2f}x")
     if have_rpt:
-        print(f"motion / PELT F1 = {np.mean(means['ours']) / max(np.mean(means['pelt']), 1e-9):.2f}x; "
+        print(f"motion / PELT F1 = {np.mean(means['ours']) / max(float(np.mean(means['pelt'])), 1e-9):.2f}x; "
               f"time motion {t_motion:.2f} s (all {demos['demo'].nunique()} trials) vs PELT {t_pelt:.2f} s "
               f"(labelled trials only) = {t_pelt / max(t_motion, 1e-9):.0f}x slower")
     else:

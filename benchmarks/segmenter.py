@@ -70,7 +70,7 @@ def main() -> int:
 
             from surgcli.segmentation.train import build
         except ImportError:
-            torch = None
+            torch = None  # type: ignore[assignment]
         if torch is not None:
             torch.set_num_threads(1)
             nets = []

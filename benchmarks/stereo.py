@@ -38,12 +38,16 @@ def make_pairs(rig: sr.Rig) -> list[tuple[bytes, bytes]]:
                        normal=sr.tilt_normal(rng.uniform(-40, 40), rng.uniform(-40, 40)),
                        start_deg=rng.uniform(0, 360), spin_deg=rng.uniform(0, 360))
         a, b = sr.render(rig, [nd], seed=k)
-        out.append(tuple(cv2.imencode(".jpg", im, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes() for im in (a, b)))
+        left, right = (cv2.imencode(".jpg", im, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes() for im in (a, b))
+        out.append((left, right))
     return out
 
 
 def _decode(buf: bytes) -> np.ndarray:
-    return cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_COLOR)
+    img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise ValueError("benchmark image did not decode")
+    return np.asarray(img)
 
 
 def floor(pair: tuple[bytes, bytes]) -> int:

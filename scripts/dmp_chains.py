@@ -43,7 +43,7 @@ def smoothed_acc(pos: np.ndarray, dt: float) -> np.ndarray:
 
 
 def trial_chains(lib, demos) -> dict[str, list]:
-    by = {}
+    by: dict[str, list] = {}
     for a in lib.actions:
         by.setdefault(a.source["demo"], []).append(a)
     return {d: sorted(v, key=lambda a: a.source["start"]) for d, v in by.items() if len(v) > 1}

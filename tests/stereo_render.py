@@ -78,7 +78,7 @@ def default_rig(size: tuple[int, int] = (1280, 960), baseline: float = 0.06, toe
 
 
 def _hsv_bgr(h: int, s: int, v: int) -> np.ndarray:
-    px = np.uint8([[[h, s, v]]])
+    px = np.array([[[h, s, v]]], dtype=np.uint8)
     return cv2.cvtColor(px, cv2.COLOR_HSV2BGR)[0, 0].astype(np.float64)
 
 
@@ -280,16 +280,16 @@ def render(rig: Rig, objects: list[Any], seed: int = 0, noise: float = 2.0,
                 e1, e2 = ob.basis()
                 sq = ob.square
 
-                def quad(a: float, b: float, wa: float, wb: float, ob: Board = ob, e1=e1, e2=e2) -> np.ndarray:
+                def square_at(a: float, b: float, wa: float, wb: float, ob: Board = ob, e1=e1, e2=e2) -> np.ndarray:
                     c = [ob.center + (a + da) * e1 + (b + db) * e2 for da, db in ((0, 0), (wa, 0), (wa, wb), (0, wb))]
                     return np.concatenate([np.linspace(c[k], c[(k + 1) % 4], 12, endpoint=False) for k in range(4)])
 
                 hw_, hh_ = (ob.cols + 1) / 2 * sq, (ob.rows + 1) / 2 * sq
-                m = 1.5 * sq
-                _blend(img, _poly_mask(rig.size, [rig.project(quad(-hw_ - m, -hh_ - m, 2 * (hw_ + m),
-                                                                   2 * (hh_ + m)), side)]),
+                pad = 1.5 * sq
+                _blend(img, _poly_mask(rig.size, [rig.project(square_at(-hw_ - pad, -hh_ - pad, 2 * (hw_ + pad),
+                                                                   2 * (hh_ + pad)), side)]),
                        np.array([235.0, 235.0, 235.0]))
-                blacks = [rig.project(quad(-hw_ + i * sq, -hh_ + j * sq, sq, sq), side)
+                blacks = [rig.project(square_at(-hw_ + i * sq, -hh_ + j * sq, sq, sq), side)
                           for i in range(ob.cols + 1) for j in range(ob.rows + 1) if (i + j) % 2 == 0]
                 _blend(img, _poly_mask(rig.size, blacks), np.array([20.0, 20.0, 20.0]))
             elif isinstance(ob, Ring):
