@@ -152,6 +152,12 @@ def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, t
     assert "(2 networks)" in r.stderr
     m = M.load(out)
     assert len(m.networks) == 2 and [x["seed"] for x in m.header["training"]["members"]] == [3, 4]
+    par = tmp_path / "par.npz"  # the same networks, trained in 2 worker processes
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(par), *TINY, "--members", "2", "--seed", "3",
+                            "--jobs", "2"])
+    assert r.exit_code == 0, r.stderr
+    for x, y in zip(m.networks, M.load(par).networks, strict=True):
+        assert x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
     r = runner.invoke(app, ["info", str(out)])
     assert r.exit_code == 0 and "ensemble: 2 networks (seeds 3, 4;" in r.stdout
     seg = tmp_path / "seg.parquet"
@@ -175,6 +181,8 @@ def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, t
     assert_one_error(r, 2, "members: an ensemble needs the refit")
     r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "17"])
     assert_one_error(r, 2, "--members: expected")
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--jobs", "-1"])
+    assert_one_error(r, 2, "--jobs: Input should be greater than or equal to 0")
 
 
 def test_the_epoch_bar_names_the_stage_and_a_refit_shows_no_validation_score(monkeypatch):
@@ -196,17 +204,3 @@ def test_the_epoch_bar_names_the_stage_and_a_refit_shows_no_validation_score(mon
     assert "train member 2/3 refit epoch 2 loss 0.250" in text
     assert "refit epoch 2 loss 0.250 val" not in text  # the refit has no validation score
 
-
-def test_jobs_trains_the_same_networks_in_worker_processes(runner, demos, tmp_path):
-    pytest.importorskip("torch")
-    one, two = tmp_path / "one.npz", tmp_path / "two.npz"
-    for out, jobs in ((one, "1"), (two, "2")):
-        r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--members", "2",
-                                "--jobs", jobs])
-        assert r.exit_code == 0, r.stderr
-    a, b = M.load(one), M.load(two)
-    for x, y in zip(a.networks, b.networks, strict=True):
-        for k in x:
-            np.testing.assert_array_equal(x[k], y[k])
-    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(one), *TINY, "--jobs", "-1"])
-    assert r.exit_code == 2

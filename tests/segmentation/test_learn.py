@@ -124,7 +124,7 @@ def test_members_in_worker_processes_are_the_networks_trained_here(data):
 
     train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
     names = sorted(train)
-    p = TrainParams(**{**TINY.__dict__, "members": 2})
+    p = TrainParams(**{**TINY.__dict__, "members": 2, "epochs": 8})
     here = train_model(train, p, validation=lambda seed: choose_validation(names, None, seed))
     there = train_model(train, p, validation=lambda seed: choose_validation(names, None, seed),
                         execution=Execution(jobs=2))
@@ -140,7 +140,7 @@ def test_crossval_in_worker_processes_scores_as_in_one(data):
     from surgcli.parallel import Execution
 
     splits, _ = make_splits(sorted(data), "louo")
-    p = TrainParams(**{**TINY.__dict__, "members": 2})
+    p = TrainParams(**{**TINY.__dict__, "members": 2, "epochs": 8})
     one = crossval(data, splits, p, folds=[1, 2])
     many = crossval(data, splits, p, folds=[1, 2], execution=Execution(jobs=2))
     for a, b in zip(one["folds"], many["folds"], strict=True):
