@@ -65,7 +65,7 @@ def test_makefile_pipeline_example_runs(tmp_path: Path):
                  "library.json", "rollout.parquet", "lerobot"):
         assert (out / name).exists(), name
     # a second run has nothing to do
-    r2 = subprocess.run(["make", "-f", str(REPO / "examples" / "pipeline.mk"), f"SURG={surg}",
-                         f"DATA={REPO / 'sample_data' / 'jigsaws'}", f"OUT={out}"],
+    r2 = subprocess.run(["make", "--no-print-directory", "-f", str(REPO / "examples" / "pipeline.mk"),
+                         f"SURG={surg}", f"DATA={REPO / 'sample_data' / 'jigsaws'}", f"OUT={out}"],
                         cwd=REPO, capture_output=True, text=True)
-    assert "surg" not in r2.stdout
+    assert r2.returncode == 0 and str(surg) not in r2.stdout, r2.stdout  # no command echoed: none ran
