@@ -66,9 +66,9 @@ def jigsaws_root(shared_data: Path) -> Path:
 
 @pytest.fixture()
 def runner():
-    from typer.testing import CliRunner
+    from tests.helpers import SurgRunner
 
-    return CliRunner()
+    return SurgRunner()
 
 
 @pytest.fixture(scope="session")

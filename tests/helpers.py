@@ -2,7 +2,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
+
+from typer.testing import CliRunner
+
+
+class SurgRunner(CliRunner):
+    """A CliRunner that runs ``surg ARGV`` as the console script does: on ``app_for(ARGV)``.
+
+    Invoked with the whole :data:`surgcli.cli.app` and a list of arguments, it runs them on the app of
+    that one command (``surgcli.cli.app_for``), which parses, fails and helps as the whole app
+    (``tests/test_cli_app_for.py``) but does not build every other command first (~0.1 s an invocation).
+    """
+
+    def invoke(self, app: Any, args: str | Sequence[str] | None = None, *rest: Any, **kw: Any) -> Any:
+        from surgcli.cli import app as whole
+        from surgcli.cli import app_for
+
+        if app is whole and args is not None and not isinstance(args, str):
+            app = app_for([str(a) for a in args])
+        return super().invoke(app, args, *rest, **kw)
 
 
 def assert_one_error(result: Any, code: int, text: str = "", *, alone: bool = False) -> str:

@@ -34,15 +34,14 @@ def test_readme_has_a_tour():
 
 def test_readme_commands_run(tmp_path: Path, monkeypatch):
     """Plain commands run in-process through the Typer app (one import, fast); shell lines run in a shell."""
-    from typer.testing import CliRunner
-
     from surgcli.cli import app
+    from tests.helpers import SurgRunner
 
     (tmp_path / "sample_data").symlink_to(REPO / "sample_data")
     (tmp_path / "out").mkdir()
     monkeypatch.chdir(tmp_path)
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
-    runner = CliRunner()
+    runner = SurgRunner()
     for cmd in readme_commands():
         args = shlex.split(cmd)
         if any(tok in args for tok in ("|", ">", "&&", ";", "||")):

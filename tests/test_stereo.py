@@ -311,11 +311,11 @@ def test_folders_and_videos_give_the_pairs_of_the_formats_frames_table(tmp_path,
     """stereo_frames (two folders or videos, read directly) and the frames table formats' stereo readers
     make (read through frames_table_pairs) give the same pairs, numbered and timed alike."""
     import cv2
-    from typer.testing import CliRunner
 
     from surgcli.cli import app
     from surgcli.stereo import frames_table_pairs
     from surgcli.tables import read_table
+    from tests.helpers import SurgRunner
 
     rng = np.random.default_rng(0)
     frames = [(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), rng.integers(0, 255, (24, 32, 3), dtype=np.uint8))
@@ -334,7 +334,7 @@ def test_folders_and_videos_give_the_pairs_of_the_formats_frames_table(tmp_path,
                 out.write(pair[k])
             out.release()
     fmt = {"images": "stereo-images", "video": "stereo-video"}[source]
-    r = CliRunner().invoke(app, ["ingest", str(left), str(right), "--format", fmt, "--rate", "15", "--demo", "d",
+    r = SurgRunner().invoke(app, ["ingest", str(left), str(right), "--format", fmt, "--rate", "15", "--demo", "d",
                                  "-o", str(tmp_path / "frames.parquet")])
     assert r.exit_code == 0, r.stderr
     direct = list(stereo_frames(left, right, demo="d", rate=15.0))

@@ -55,12 +55,11 @@ def write_synthetic_tables(out: Path) -> tuple[Path, Path]:
 
 def learn_synthetic_library(out: Path) -> Path:
     """``surg learn-dmp`` of :func:`write_synthetic_tables` in ``out``: the library's lib.json."""
-    from typer.testing import CliRunner
-
     from surgcli.cli import app
+    from tests.helpers import SurgRunner
 
     demos, segments = write_synthetic_tables(out)
     lib = out / "lib.json"
-    r = CliRunner().invoke(app, ["learn-dmp", str(demos), str(segments), "-o", str(lib)])
+    r = SurgRunner().invoke(app, ["learn-dmp", str(demos), str(segments), "-o", str(lib)])
     assert r.exit_code == 0, r.stderr
     return lib

@@ -11,11 +11,10 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from typer.testing import CliRunner
 
 from surgcli.cli import app
 from surgcli.tables import read_table
-from tests.helpers import assert_one_error
+from tests.helpers import SurgRunner, assert_one_error
 
 
 def test_ingest_sample_and_info(runner, sample_data: Path, tmp_path: Path):
@@ -51,7 +50,7 @@ def test_info_streams_a_demonstrations_table_and_sums_the_chunks(sample_data: Pa
     from surgcli import info, tables
 
     out = tmp_path / "d.parquet"
-    CliRunner().invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
+    SurgRunner().invoke(app, ["ingest", str(sample_data / "jigsaws"), "-o", str(out)])
     whole = info.summarize(out)
     real = tables.iter_chunks
     sizes = []

@@ -35,10 +35,10 @@ def same_table(a: Path, b: Path) -> None:
 
 @pytest.fixture(scope="module")
 def jigsaws_jobs1(jigsaws_root, tmp_path_factory):
-    from typer.testing import CliRunner
+    from tests.helpers import SurgRunner
 
     out = tmp_path_factory.mktemp("j1") / "j1.parquet"
-    r = CliRunner().invoke(app, ["ingest", str(jigsaws_root), "-o", str(out), "--jobs", "1"])
+    r = SurgRunner().invoke(app, ["ingest", str(jigsaws_root), "-o", str(out), "--jobs", "1"])
     assert r.exit_code == 0, r.output
     return out
 
@@ -430,10 +430,10 @@ def test_eval_segments_jobs_2_equals_jobs_1(runner, jigsaws_jobs1, jigsaws_segme
 
 @pytest.fixture(scope="module")
 def stereo_frames(sample_data, tmp_path_factory):
-    from typer.testing import CliRunner
+    from tests.helpers import SurgRunner
 
     out = tmp_path_factory.mktemp("stereo") / "frames.parquet"
-    r = CliRunner().invoke(app, ["ingest", str(sample_data / "stereo" / "seq"), "--calib",
+    r = SurgRunner().invoke(app, ["ingest", str(sample_data / "stereo" / "seq"), "--calib",
                                  str(sample_data / "stereo" / "calib.yaml"), "--rate", "30", "-o", str(out)])
     assert r.exit_code == 0, r.output
     return out

@@ -168,18 +168,18 @@ def test_segment_streams_chunks_of_demos_with_the_same_result(tmp_path, monkeypa
     """A table of many demos is segmented chunk by chunk (bounded memory), equal to one pass."""
     import numpy as np
     import pandas as pd
-    from typer.testing import CliRunner
 
     from surgcli import tables
     from surgcli.cli import app as cli_app
     from surgcli.tables import iter_chunks, read_table
+    from tests.helpers import SurgRunner
 
     demos = write_demos(demos_table(n_demos=9, n=40, names=lambda d: f"d{d}", seed=3,
                                     gesture=np.repeat(["G1", "G2", "G3", "G4"], 10)), tmp_path / "demos.parquet")
     chunks = list(iter_chunks(demos, demos_per_chunk=4))
     assert [c.df["demo"].nunique() for c in chunks] == [4, 4, 1]
     whole = tmp_path / "whole.parquet"
-    runner = CliRunner()
+    runner = SurgRunner()
     assert runner.invoke(cli_app, ["segment", str(demos), "--method", "annotations", "-o", str(whole)]).exit_code == 0
     original = tables.iter_chunks
     monkeypatch.setattr(tables, "iter_chunks", lambda p, kind, demos_per_chunk=2, **kw: original(p, kind, 2, **kw))

@@ -9,7 +9,6 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from typer.testing import CliRunner
 
 from surgcli import formats
 from surgcli.cli import app
@@ -22,7 +21,7 @@ from surgcli.schema import new_metadata
 from surgcli.segmentation import segment
 from surgcli.tables import Table, read_table
 from tests.formats import lerobot_fixtures as fx
-from tests.helpers import assert_one_error
+from tests.helpers import SurgRunner, assert_one_error
 
 VERSIONS = ("2.1", "3.0")
 SAMPLE_TABLES = ("score/demos.parquet", "score/rollout.parquet", "score/tcp.parquet", "segment/clamp.parquet",
@@ -146,7 +145,7 @@ def test_state_and_action_names_given(tmp_path: Path):
     assert list(t.df.columns[3:9]) == ["a", "b", "c", *fx.ACTION_NAMES]
     with pytest.raises(UsageError, match=r"^`state_names`: expected 3 names .* got 2$"):
         ingest([root], state_names=["a", "b"])
-    res = CliRunner().invoke(app, ["ingest", str(root), "--state-names", "a,b", "-o", str(tmp_path / "o.parquet")])
+    res = SurgRunner().invoke(app, ["ingest", str(root), "--state-names", "a,b", "-o", str(tmp_path / "o.parquet")])
     assert_one_error(res, 2, "--state-names: expected 3 names")  # the item's name before it, the flag all the same
 
 

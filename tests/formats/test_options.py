@@ -6,7 +6,6 @@ import dataclasses
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
 from surgcli import formats
 from surgcli.cli import app
@@ -15,7 +14,7 @@ from surgcli.formats.base import ReadOptions, read_options
 from surgcli.formats.jigsaws import JigsawsFormat, JigsawsOptions
 from surgcli.formats.rlds import RldsFormat, RldsOptions
 from surgcli.ingest import ingest, ingest_to
-from tests.helpers import assert_one_error
+from tests.helpers import SurgRunner, assert_one_error
 
 #: A value of each option (what a user would give); the reader never sees it when it is refused.
 VALUES = {"lenient": True, "demo": "d", "clock": "/PSM1/measured_cp", "rate": 5.0, "tolerance": 0.01,
@@ -75,7 +74,7 @@ CLI_REFUSED = [(f, o) for f, o in REFUSED if o in FLAGS]
 @pytest.mark.parametrize("fmt, option", CLI_REFUSED)
 def test_the_command_line_refuses_a_flag_the_format_does_not_take(tmp_path: Path, fmt: str, option: str):
     out = tmp_path / "o.parquet"
-    res = CliRunner().invoke(app, ["ingest", str(tmp_path), "--format", fmt, *FLAGS[option], "-o", str(out)])
+    res = SurgRunner().invoke(app, ["ingest", str(tmp_path), "--format", fmt, *FLAGS[option], "-o", str(out)])
     flag = FLAGS[option][0]
     line = assert_one_error(res, 2, f"{flag}: the {fmt} format takes no {option} (it takes: ")
     assert line.startswith(f"surg: error: {flag}: ")
@@ -126,7 +125,7 @@ def test_messages_name_parameters_and_the_command_line_reads_flags(tmp_path, lib
     with pytest.raises(error) as e:
         _refused(tmp_path, library)
     assert text in str(e.value) and "--" not in str(e.value).replace(str(tmp_path), "")
-    res = CliRunner().invoke(app, [*_refused(tmp_path, cli), "-o", str(tmp_path / "o.parquet")])
+    res = SurgRunner().invoke(app, [*_refused(tmp_path, cli), "-o", str(tmp_path / "o.parquet")])
     first, *more = flag_text if isinstance(flag_text, tuple) else (flag_text,)
     line = assert_one_error(res, 2, first)
     assert all(m in line for m in more), line
@@ -138,5 +137,5 @@ def test_a_native_dataset_is_named_by_its_option(tmp_path: Path):
 
     with pytest.raises(DataError, match=r"ingest with `native` writes one\)$"):
         align_native(native=tmp_path)
-    res = CliRunner().invoke(app, ["align", str(tmp_path), "-o", str(tmp_path / "o.parquet")])
+    res = SurgRunner().invoke(app, ["align", str(tmp_path), "-o", str(tmp_path / "o.parquet")])
     assert_one_error(res, 1, "ingest with --native writes one)")

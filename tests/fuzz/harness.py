@@ -19,9 +19,8 @@ import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
-from typer.testing import CliRunner
-
 from surgcli.cli import app
+from tests.helpers import SurgRunner
 
 #: Resident memory a fuzz test may add at its peak to what its process held when it began. The
 #: high-water mark is reset before every test (:func:`reset_peak_rss`, an autouse fixture in
@@ -114,7 +113,7 @@ def run_ingest(src: Path, out: Path, *extra: str, must_fail: bool = False) -> tu
     Exit 0 (a flip inside a number is still a valid recording) must leave the table, which is removed
     for the next case; ``must_fail`` demands a refusal.
     """
-    code, err = invoke_case(CliRunner(), ["ingest", src, "-o", out, *extra], [src], [out])
+    code, err = invoke_case(SurgRunner(), ["ingest", src, "-o", out, *extra], [src], [out])
     if must_fail:
         assert code in (1, 2), f"expected a refusal, got exit {code}:\n{err}"
     elif code == 0:
