@@ -55,7 +55,8 @@ def card(task: str, report: Path | None) -> dict[str, Any]:
          "protocol": f"{_members(task)}trained on all labelled trials (early stopping on one user's trials "
                      "picks the number of epochs, then a refit on every trial for that many); scores from "
                      "leave-one-user-out cross-validation over the users present, kinematics only, "
-                     "each trial cropped to its labelled range"
+                     "each trial cropped to its labelled range; labels the Viterbi path of the ensemble's "
+                     "probabilities under the gesture transitions counted on the training labels"
                      + "".join(f"; {k} {v}" for k, v in TASK_PARAMS.get(task, {}).items())}
     if report is not None:
         rep = json.loads(report.read_text())

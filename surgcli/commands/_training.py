@@ -47,6 +47,12 @@ def members_option() -> Any:
                         "(each with its own validation user); their probabilities are averaged [3].")
 
 
+def decoder_option() -> Any:
+    return typer.Option("--decoder", metavar="argmax|viterbi", help="Labels from the probabilities: argmax (each "
+                        "step its most probable gesture) or viterbi (the most probable gesture sequence under the "
+                        "transitions counted on the training labels), stored in the model [viterbi].")
+
+
 def train_params(**given: Any) -> Any:
     """TrainParams from the options that were given (None: the default)."""
     from surgcli.segmentation.learn import TrainParams

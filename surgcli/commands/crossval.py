@@ -13,6 +13,7 @@ from surgcli.commands._training import (
     arch_option,
     channels_option,
     class_weight_option,
+    decoder_option,
     epoch_progress,
     features_option,
     members_option,
@@ -45,6 +46,7 @@ def crossval_cli(
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
     members: Annotated[int | None, members_option()] = None,
+    decoder: Annotated[str | None, decoder_option()] = None,
     jobs: Annotated[int, jobs_option("networks (every member of every fold)")] = 1,
 ) -> None:
     """Cross-validate: accuracy, edit, F1@10/25/50 per fold and mean ± sd, per-trial averaged and pooled."""
@@ -56,7 +58,7 @@ def crossval_cli(
         if not DOMAINS["fold"].contains(k):
             raise fail(f"--fold: expected {DOMAINS['fold'].describe()}, got {k}", 2)
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, class_weight=class_weight, refit=refit, members=members)
+                          seed=seed, class_weight=class_weight, refit=refit, members=members, decoder=decoder)
     def on_fold(k: int, f: dict) -> None:
         s = f["scores"]["per_trial"]
         sys.stderr.write(f"surg: fold {k} ({f['group']}): " + ", ".join(f"{m} {s[m]:.1f}" for m in s)

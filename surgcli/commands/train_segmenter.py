@@ -13,6 +13,7 @@ from surgcli.commands._training import (
     arch_option,
     channels_option,
     class_weight_option,
+    decoder_option,
     epoch_progress,
     features_option,
     members_option,
@@ -48,6 +49,7 @@ def train_segmenter_cli(
     class_weight: Annotated[float | None, class_weight_option()] = None,
     refit: Annotated[bool, refit_option()] = True,
     members: Annotated[int | None, members_option()] = None,
+    decoder: Annotated[str | None, decoder_option()] = None,
     jobs: Annotated[int, jobs_option("the ensemble's networks")] = 1,
 ) -> None:
     """Learn gestures from labelled demonstrations; early stopping on a validation user of the training set."""
@@ -55,7 +57,7 @@ def train_segmenter_cli(
 
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
-                          seed=seed, class_weight=class_weight, refit=refit, members=members)
+                          seed=seed, class_weight=class_weight, refit=refit, members=members, decoder=decoder)
     if jobs != 1:  # networks in worker processes: a bar over finished networks, not epochs
         with execution("train: networks", jobs) as run:
             model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,

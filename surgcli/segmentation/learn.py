@@ -25,6 +25,7 @@ import numpy as np
 from surgcli.errors import DataError, UsageError
 from surgcli.evaluation.segments import runs, score_demo
 from surgcli.parallel import Execution, map_items, resolve_jobs, resolve_scheduler
+from surgcli.segmentation import decode as dec
 from surgcli.segmentation import features as feat
 from surgcli.segmentation import train as tr
 from surgcli.segmentation.common import demo_slices
@@ -88,6 +89,11 @@ class TrainParams:
         and the model's probabilities are the mean of theirs. More than one
         needs ``refit``, so that every member is trained on the same demos and
         shares one normalisation and class list.
+    decoder : str
+        How the model turns probabilities into labels: ``argmax`` (each step its
+        most probable class) or ``viterbi`` (the most probable path under the
+        gesture transitions counted on the training labels; see
+        :mod:`surgcli.segmentation.decode`). Stored in the model.
     """
 
     features: str = "psm"
@@ -111,6 +117,7 @@ class TrainParams:
     class_weight: float = 0.0
     refit: bool = True
     members: int = 3
+    decoder: str = "viterbi"
 
     def __post_init__(self) -> None:
         if self.features not in feat.FEATURE_SETS:
@@ -125,6 +132,9 @@ class TrainParams:
         for name in ("rate_hz", "lr"):
             if not getattr(self, name) > 0:
                 raise UsageError(f"{name}: expected > 0, got {getattr(self, name)}", param=name)
+        if self.decoder not in dec.METHODS:
+            raise UsageError(f"decoder: expected one of {', '.join(dec.METHODS)}, got {self.decoder!r}",
+                             param="decoder")
         if self.schedule not in ("constant", "cosine"):
             raise UsageError(f"schedule: expected constant or cosine, got {self.schedule!r}", param="schedule")
         if not 0 <= self.class_weight <= 2:
@@ -264,7 +274,7 @@ def score_predictions(model: SegmenterModel, data: Mapping[str, LabelledDemo]
     classes = np.array(model.classes + [None], dtype=object)
     for d in sorted(data):
         ld = data[d]
-        pred = model.probabilities(ld.x, ld.rate_hz).argmax(axis=1)
+        pred = model.labels(ld.x, ld.rate_hz)[1]
         s, c = score_demo(runs(classes[pred]), runs(ld.labels))
         out.append((d, s, c, pred))
     return out
@@ -372,11 +382,31 @@ def assemble_model(data: Mapping[str, LabelledDemo], params: TrainParams,
         "epochs": p.epochs, "params": {k: getattr(p, k) for k in TrainParams.__dataclass_fields__},
         "seconds": round(seconds, 1), **(extra or {}),
     }
-    if p.members > 1:
-        header.update(version=2, members=p.members)
+    if p.decoder != "argmax":
+        header["decoder"] = {"method": p.decoder, **transition_model(data, final_names, header["classes"], p.rate_hz)}
+    if p.members > 1 or p.decoder != "argmax":
+        header.update(version=3 if p.decoder != "argmax" else 2, members=p.members)
         header["training"]["members"] = [{k: v for k, v in r.items() if k not in ("demos", "refit")}
                                          for _, _, r in runs]
     return SegmenterModel(header=header, networks=[w for _, w, _ in runs])
+
+
+def transition_model(data: Mapping[str, LabelledDemo], names: Sequence[str], classes: Sequence[str],
+                     rate_hz: float) -> dict[str, list]:
+    """The decoder's ``log_initial`` and ``log_transitions`` from the labels of ``names`` at ``rate_hz``.
+
+    Each demo's labels are taken at the network's steps (the middle frame of
+    each block, as in training) and counted by
+    :func:`surgcli.segmentation.decode.transition_counts`.
+    """
+    code = {c: i for i, c in enumerate(classes)}
+    seqs = []
+    for d in names:
+        ld = data[d]
+        y = np.array([code.get(v, -1) if v is not None else -1 for v in ld.labels], dtype=np.int64)
+        seqs.append(feat.pool_labels(y, max(1, int(round(ld.rate_hz / rate_hz)))))
+    first, trans = dec.transition_counts(seqs, len(classes))
+    return {"log_initial": first.tolist(), "log_transitions": trans.tolist()}
 
 
 def train_network(data: Mapping[str, LabelledDemo], job: NetworkJob,

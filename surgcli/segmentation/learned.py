@@ -1,6 +1,7 @@
-"""Gestures predicted by a trained segmenter (``method="model"``): runs of the most probable class
-of :class:`surgcli.segmentation.model.SegmenterModel`, optionally with the mean probability of every
-class over each segment (``p_<class>`` columns)."""
+"""Gestures predicted by a trained segmenter (``method="model"``): runs of the labels of
+:class:`surgcli.segmentation.model.SegmenterModel` (its most probable class, or its decoder's
+path), optionally with the mean probability of every class over each segment (``p_<class>``
+columns)."""
 
 from __future__ import annotations
 
@@ -29,12 +30,12 @@ def segment_model(df_demo: pd.DataFrame, model: Any, probabilities: bool = False
     Returns
     -------
     DataFrame
-        Segments (``method = "model"``), one per run of the most probable class.
+        Segments (``method = "model"``), one per run of the model's labels (the most
+        probable class, or with a decoder the Viterbi path).
     """
     demo = demo_of(df_demo)
     t = df_demo["t"].to_numpy(dtype=float)
-    prob = model.predict_demo(df_demo, sample_rate(t, demo))
-    code = prob.argmax(axis=1)
+    prob, code = model.label_demo(df_demo, sample_rate(t, demo))
     n = len(code)
     cuts = np.concatenate([[0], np.flatnonzero(code[1:] != code[:-1]) + 1, [n]])
     classes = model.classes

@@ -19,8 +19,16 @@ File format (``.npz``, read with ``allow_pickle=False``; no pickle anywhere):
     architecture (``i`` = 0 … members − 1, trained from seeds ``seed + i``);
     the model's probabilities are the mean of theirs.
 
-A single network is written as version 1 (which surgcli 0.x before ensembles
-reads too), an ensemble as version 2; both are read.
+``decoder`` (version 3)
+    in the header: ``{"method": "viterbi", "log_initial": [C], "log_transitions":
+    [[C × C]]}``, the gesture transition model counted on the training labels at
+    the internal rate (:mod:`surgcli.segmentation.decode`); the labels are then
+    the Viterbi path of the probabilities, not their argmax. Its weights are
+    named as version 2's (``members`` may be 1).
+
+A single network without a decoder is written as version 1 (which surgcli 0.x
+before ensembles reads too), an ensemble as version 2, a model with a decoder as
+version 3; all three are read.
 
 A bundled model is named without a path: ``jigsaws-suturing`` is
 ``surgcli/models/jigsaws-suturing.npz``.
@@ -40,6 +48,7 @@ import numpy as np
 
 from surgcli.errors import DataError, UsageError
 from surgcli.io import atomic_output
+from surgcli.segmentation import decode as dec
 from surgcli.segmentation import features as feat
 from surgcli.segmentation import net
 
@@ -48,8 +57,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FORMAT = "surgcli-segmenter"
 FORMAT_VERSION = 1
-#: Format versions this surgcli reads: 1 (one network), 2 (``members`` networks).
-READ_VERSIONS = (1, 2)
+#: Format versions this surgcli reads: 1 (one network), 2 (``members`` networks), 3 (2 with a decoder).
+READ_VERSIONS = (1, 2, 3)
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 
@@ -94,6 +103,12 @@ class SegmenterModel:
         """Frames of a table at ``table_rate_hz`` per step of the network."""
         return max(1, int(round(table_rate_hz / self.rate_hz)))
 
+    @property
+    def decoder(self) -> dict[str, Any] | None:
+        """The header's ``decoder`` (None: labels are the argmax of the probabilities)."""
+        d = self.header.get("decoder")
+        return d if isinstance(d, dict) else None
+
     def probabilities(self, x: np.ndarray, table_rate_hz: float) -> np.ndarray:
         """Class probabilities of every frame from its (unnormalised) features.
 
@@ -110,20 +125,44 @@ class SegmenterModel:
             With several networks, the mean of their probabilities.
         """
         s = self.stride(table_rate_hz)
+        return feat.unpool(self._step_probabilities(x, s), s, len(x))
+
+    def labels(self, x: np.ndarray, table_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+        """Class probabilities and class codes of every frame.
+
+        Returns
+        -------
+        probabilities : ndarray of float32, shape (n, C)
+            As :meth:`probabilities`.
+        codes : ndarray of int64, shape (n,)
+            Indices into :attr:`classes`: the argmax of the probabilities, or with
+            a ``decoder`` the Viterbi path of the network's steps.
+        """
+        s = self.stride(table_rate_hz)
+        q = self._step_probabilities(x, s)
+        return feat.unpool(q, s, len(x)), np.repeat(dec.decode(q, self.decoder), s)[:len(x)]
+
+    def _step_probabilities(self, x: np.ndarray, s: int) -> np.ndarray:
+        """Mean probabilities of the networks at their own rate, shape (ceil(n / s), C)."""
         h = feat.pool(self.normalise(x), s)
         p = net.softmax(net.forward(h, self.networks[0], self.header["arch"]))
         for w in self.networks[1:]:
             p += net.softmax(net.forward(h, w, self.header["arch"]))
         if len(self.networks) > 1:
             p /= np.float32(len(self.networks))
-        return feat.unpool(p, s, len(x))
+        return p
 
     def predict_demo(self, df_demo: pd.DataFrame, table_rate_hz: float | None = None) -> np.ndarray:
         """Class probabilities of every row of one demo, shape (n, C)."""
+        return self.label_demo(df_demo, table_rate_hz)[0]
+
+    def label_demo(self, df_demo: pd.DataFrame, table_rate_hz: float | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Class probabilities (n, C) and class codes (n,) of every row of one demo (see :meth:`labels`)."""
         feat.check_columns(list(df_demo.columns), self.arms)
         if table_rate_hz is None:
             table_rate_hz = feat.table_rate(df_demo["t"].to_numpy(float), float(self.header["input_rate_hz"]))
-        return self.probabilities(feat.demo_features(df_demo, self.arms), table_rate_hz)
+        return self.labels(feat.demo_features(df_demo, self.arms), table_rate_hz)
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model atomically as ``.npz`` (header JSON + float32 weights).
@@ -133,11 +172,11 @@ class SegmenterModel:
         """
         header = dict(self.header)
         header.pop("members", None)
-        if len(self.networks) == 1:
+        if len(self.networks) == 1 and not header.get("decoder"):
             header["version"] = 1
             prefixes = ["w/"]
         else:
-            header.update(version=2, members=len(self.networks))
+            header.update(version=3 if header.get("decoder") else 2, members=len(self.networks))
             prefixes = [f"w{i}/" for i in range(len(self.networks))]
         check_header(header, self.networks, "model to save")
         arrays = {"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)}
@@ -192,7 +231,7 @@ def load(model: str | os.PathLike[str]) -> SegmenterModel:
 def _split_networks(header: Any, arrays: dict[str, np.ndarray], source: str) -> list[dict[str, np.ndarray]]:
     """The weight arrays of each network: ``w/`` (version 1) or ``w0/`` … (version 2)."""
     version = header.get("version") if isinstance(header, dict) else None
-    if version == 2:
+    if version in (2, 3):
         k = header.get("members")
         if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= 64:
             raise DataError(f"{source}: segmenter model 'members' is {k!r}, expected a whole number 1-64")
@@ -216,6 +255,7 @@ def check_header(header: Any, networks: list[dict[str, np.ndarray]], source: str
                         f"this surgcli reads versions {', '.join(map(str, READ_VERSIONS))}")
     if not networks:
         raise DataError(f"{source}: segmenter model holds no network")
+    _check_decoder(header, source)
     try:
         arms = list(header["features"]["arms"])
         names = list(header["features"]["names"])
@@ -247,6 +287,34 @@ def check_header(header: Any, networks: list[dict[str, np.ndarray]], source: str
             raise DataError(f"{source}: {which}unexpected weight {extra[0]!r} for architecture {arch.get('name')!r}")
 
 
+def _check_decoder(header: dict[str, Any], source: str) -> None:
+    """A version 3 header's decoder: a method this surgcli knows, finite log probabilities of the classes."""
+    d = header.get("decoder")
+    if header.get("version") != 3:
+        if d is not None:
+            raise DataError(f"{source}: a segmenter model with a decoder must be format version 3, "
+                            f"not {header.get('version')!r}")
+        return
+    if not isinstance(d, dict) or d.get("method") not in dec.METHODS:
+        found = d.get("method") if isinstance(d, dict) else d
+        raise DataError(f"{source}: segmenter model decoder {found!r}, expected one of {', '.join(dec.METHODS)}")
+    if d["method"] == "argmax":
+        return
+    c = len(header.get("classes") or [])
+    try:
+        first = np.asarray(d["log_initial"], dtype=np.float64)
+        trans = np.asarray(d["log_transitions"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        raise DataError(f"{source}: segmenter model decoder lacks or mangles its log probabilities") from None
+    if first.shape != (c,) or trans.shape != (c, c):
+        raise DataError(f"{source}: segmenter model decoder has shapes {first.shape} and {trans.shape} "
+                        f"for {c} classes, expected ({c},) and ({c}, {c})")
+    for name, v in (("log_initial", first[None, :]), ("log_transitions", trans)):
+        if not np.isfinite(v).all() or not np.allclose(np.exp(v).sum(axis=1), 1.0, atol=1e-6):
+            raise DataError(f"{source}: segmenter model decoder {name}: each row must be finite log "
+                            "probabilities summing to 1")
+
+
 def is_model(path: str | os.PathLike[str]) -> bool:
     """Whether ``path`` names a segmenter model: an ``.npz`` file or a bundled model's name."""
     p = str(path)
@@ -275,6 +343,8 @@ def card_text(header: dict[str, Any]) -> str:
               f"{', '.join(header['features']['arms'])}); rate {header['rate_hz']:g} Hz internally, "
               f"{header['input_rate_hz']:g} Hz input\n")
     out.write(f"  classes: {', '.join(header['classes'])}\n")
+    if isinstance(header.get("decoder"), dict) and header["decoder"].get("method") == "viterbi":
+        out.write("  labels: Viterbi path of the probabilities, gesture transitions counted on the training labels\n")
     if tr:
         out.write(f"  trained on: {len(tr.get('demos', []))} demos, data sha256 {str(tr.get('data_sha256'))[:16]}…, "
                   + (f"seed {tr.get('seed')}, best epoch {tr.get('best_epoch')} of {tr.get('epochs')}" if not members

@@ -166,7 +166,7 @@ def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, t
     got = read_table(seg, kind="segments").df
     df = read_table(demos).df
     rows = df[df.demo == "Task_B001"].reset_index(drop=True)
-    expected = np.array(m.classes)[m.predict_demo(rows).argmax(axis=1)]
+    expected = np.array(m.classes)[m.label_demo(rows)[1]]
     for _, s in got[got.demo == "Task_B001"].iterrows():
         assert (expected[s.start:s.stop] == s.label).all()
     splits = tmp_path / "s.parquet"
@@ -204,3 +204,24 @@ def test_the_epoch_bar_names_the_stage_and_a_refit_shows_no_validation_score(mon
     assert "train member 2/3 refit epoch 2 loss 0.250" in text
     assert "refit epoch 2 loss 0.250 val" not in text  # the refit has no validation score
 
+
+
+def test_decoder_viterbi_through_the_cli(runner, demos, tmp_path):
+    pytest.importorskip("torch")
+    out = tmp_path / "v.npz"
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--decoder", "viterbi"])
+    assert r.exit_code == 0, r.stderr
+    m = M.load(out)
+    assert m.header["version"] == 3 and m.decoder["method"] == "viterbi"
+    r = runner.invoke(app, ["info", str(out)])
+    assert r.exit_code == 0 and "labels: Viterbi path" in r.stdout
+    seg = tmp_path / "seg.parquet"
+    r = runner.invoke(app, ["segment", str(demos), "--method", "model", "--model", str(out), "-o", str(seg)])
+    assert r.exit_code == 0, r.stderr
+    got = read_table(seg, kind="segments").df
+    rows = read_table(demos).df.query("demo == 'Task_B001'").reset_index(drop=True)
+    codes = m.label_demo(rows)[1]
+    for _, s in got[got.demo == "Task_B001"].iterrows():
+        assert (np.array(m.classes)[codes[s.start:s.stop]] == s.label).all()
+    r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--decoder", "beam"])
+    assert_one_error(r, 2, "--decoder: expected one of argmax, viterbi")

@@ -95,7 +95,7 @@ def test_an_ensemble_is_its_members_each_trained_alone(data):
                       validation=lambda seed: choose_validation(names, None, seed),
                       on_epoch=lambda e, loss, v, stage: stages.append(stage))
     assert list(dict.fromkeys(stages)) == ["member 1/2", "member 1/2 refit", "member 2/2", "member 2/2 refit"]
-    assert len(ens.networks) == 2 and ens.header["version"] == 2 and ens.header["members"] == 2
+    assert len(ens.networks) == 2 and ens.header["version"] == 3 and ens.header["members"] == 2
     members = ens.header["training"]["members"]
     assert [m["seed"] for m in members] == [0, 1]
     for i, rec in enumerate(members):
@@ -147,3 +147,27 @@ def test_crossval_in_worker_processes_scores_as_in_one(data):
         assert a["per_demo"] == b["per_demo"] and a["validation"] == b["validation"]
         assert [m["best_epoch"] for m in a["members"]] == [m["best_epoch"] for m in b["members"]]
     assert one["overall"] == many["overall"]
+
+
+def test_a_viterbi_model_carries_the_training_labels_transitions_and_scores_by_them(data, tmp_path):
+    from surgcli.segmentation import decode as dec
+    from surgcli.segmentation import model as M
+    from surgcli.segmentation.learn import score_predictions, transition_model
+
+    train = {k: v for k, v in data.items() if not k.startswith("Task_D")}
+    names = sorted(train)
+    p = TrainParams(**{**TINY.__dict__, "decoder": "viterbi"})
+    m = train_model(train, p, validation=choose_validation(names, None, 0))
+    assert m.decoder == {"method": "viterbi", **transition_model(train, names, m.classes, p.rate_hz)}
+    trans = np.exp(np.asarray(m.decoder["log_transitions"]))
+    assert np.all(np.diag(trans) > 0.8)  # gestures last many steps: staying is the likely transition
+    m.save(tmp_path / "v.npz")
+    back = M.load(tmp_path / "v.npz")
+    assert back.header["version"] == 3 and len(back.networks) == 1
+    test = {k: v for k, v in data.items() if k.startswith("Task_D")}
+    for d, _, _, pred in score_predictions(back, test):
+        q = back.probabilities(test[d].x, test[d].rate_hz)
+        s = back.stride(test[d].rate_hz)
+        np.testing.assert_array_equal(pred, np.repeat(dec.decode(q[::s], back.decoder), s)[:len(q)])
+    with pytest.raises(UsageError, match="decoder: expected one of argmax, viterbi"):
+        TrainParams(decoder="beam")
