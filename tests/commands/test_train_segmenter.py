@@ -144,6 +144,18 @@ def test_fold_without_training_labels_is_exit_1(runner, demos, tmp_path):
     assert_one_error(r, 1, "no training demo has labelled frames")
 
 
+def _segments_are_the_models_labels(runner, demos, model_file, m, tmp_path):
+    """`surg segment --method model` on ``demos``: Task_B001's segments are the runs of the model's labels."""
+    seg = tmp_path / "seg.parquet"
+    r = runner.invoke(app, ["segment", str(demos), "--method", "model", "--model", str(model_file), "-o", str(seg)])
+    assert r.exit_code == 0, r.stderr
+    got = read_table(seg, kind="segments").df
+    rows = read_table(demos).df.query("demo == 'Task_B001'").reset_index(drop=True)
+    expected = np.array(m.classes)[m.label_demo(rows)[1]]
+    for _, s in got[got.demo == "Task_B001"].iterrows():
+        assert (expected[s.start:s.stop] == s.label).all()
+
+
 def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, tmp_path):
     pytest.importorskip("torch")
     out = tmp_path / "ens.npz"
@@ -160,15 +172,7 @@ def test_an_ensemble_through_the_cli_segments_info_and_crossval(runner, demos, t
         assert x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
     r = runner.invoke(app, ["info", str(out)])
     assert r.exit_code == 0 and "ensemble: 2 networks (seeds 3, 4;" in r.stdout
-    seg = tmp_path / "seg.parquet"
-    r = runner.invoke(app, ["segment", str(demos), "--method", "model", "--model", str(out), "-o", str(seg)])
-    assert r.exit_code == 0, r.stderr
-    got = read_table(seg, kind="segments").df
-    df = read_table(demos).df
-    rows = df[df.demo == "Task_B001"].reset_index(drop=True)
-    expected = np.array(m.classes)[m.label_demo(rows)[1]]
-    for _, s in got[got.demo == "Task_B001"].iterrows():
-        assert (expected[s.start:s.stop] == s.label).all()
+    _segments_are_the_models_labels(runner, demos, out, m, tmp_path)
     splits = tmp_path / "s.parquet"
     assert runner.invoke(app, ["splits", str(demos), "-o", str(splits)]).exit_code == 0
     rep = tmp_path / "r.json"
@@ -215,13 +219,6 @@ def test_decoder_viterbi_through_the_cli(runner, demos, tmp_path):
     assert m.header["version"] == 3 and m.decoder["method"] == "viterbi"
     r = runner.invoke(app, ["info", str(out)])
     assert r.exit_code == 0 and "labels: Viterbi path" in r.stdout
-    seg = tmp_path / "seg.parquet"
-    r = runner.invoke(app, ["segment", str(demos), "--method", "model", "--model", str(out), "-o", str(seg)])
-    assert r.exit_code == 0, r.stderr
-    got = read_table(seg, kind="segments").df
-    rows = read_table(demos).df.query("demo == 'Task_B001'").reset_index(drop=True)
-    codes = m.label_demo(rows)[1]
-    for _, s in got[got.demo == "Task_B001"].iterrows():
-        assert (np.array(m.classes)[codes[s.start:s.stop]] == s.label).all()
+    _segments_are_the_models_labels(runner, demos, out, m, tmp_path)
     r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--decoder", "beam"])
     assert_one_error(r, 2, "--decoder: expected one of argmax, viterbi")
