@@ -383,7 +383,7 @@ def assemble_model(data: Mapping[str, LabelledDemo], params: TrainParams,
         "seconds": round(seconds, 1), **(extra or {}),
     }
     if p.decoder != "argmax":
-        header["decoder"] = {"method": p.decoder, **transition_model(data, final_names, header["classes"], p.rate_hz)}
+        header["decoder"] = {"method": p.decoder, **transition_model(data, final_names, header)}
     if p.members > 1 or p.decoder != "argmax":
         header.update(version=3 if p.decoder != "argmax" else 2, members=p.members)
         header["training"]["members"] = [{k: v for k, v in r.items() if k not in ("demos", "refit")}
@@ -391,21 +391,17 @@ def assemble_model(data: Mapping[str, LabelledDemo], params: TrainParams,
     return SegmenterModel(header=header, networks=[w for _, w, _ in runs])
 
 
-def transition_model(data: Mapping[str, LabelledDemo], names: Sequence[str], classes: Sequence[str],
-                     rate_hz: float) -> dict[str, list]:
-    """The decoder's ``log_initial`` and ``log_transitions`` from the labels of ``names`` at ``rate_hz``.
+def transition_model(data: Mapping[str, LabelledDemo], names: Sequence[str], header: dict[str, Any]
+                     ) -> dict[str, list]:
+    """The decoder's ``log_initial`` and ``log_transitions`` from the labels of ``names``.
 
-    Each demo's labels are taken at the network's steps (the middle frame of
-    each block, as in training) and counted by
-    :func:`surgcli.segmentation.decode.transition_counts`.
+    Each demo's labels are taken at the network's steps (the model ``header``'s
+    classes and rate; the middle frame of each block, as in training) and
+    counted by :func:`surgcli.segmentation.decode.transition_counts`.
     """
-    code = {c: i for i, c in enumerate(classes)}
-    seqs = []
-    for d in names:
-        ld = data[d]
-        y = np.array([code.get(v, -1) if v is not None else -1 for v in ld.labels], dtype=np.int64)
-        seqs.append(feat.pool_labels(y, max(1, int(round(ld.rate_hz / rate_hz)))))
-    first, trans = dec.transition_counts(seqs, len(classes))
+    model = SegmenterModel(header=header, networks=[{}])
+    seqs = [feat.pool_labels(_codes(data[d].labels, header["classes"]), model.stride(data[d].rate_hz)) for d in names]
+    first, trans = dec.transition_counts(seqs, len(header["classes"]))
     return {"log_initial": first.tolist(), "log_transitions": trans.tolist()}
 
 

@@ -158,7 +158,7 @@ def test_a_viterbi_model_carries_the_training_labels_transitions_and_scores_by_t
     names = sorted(train)
     p = TrainParams(**{**TINY.__dict__, "decoder": "viterbi"})
     m = train_model(train, p, validation=choose_validation(names, None, 0))
-    assert m.decoder == {"method": "viterbi", **transition_model(train, names, m.classes, p.rate_hz)}
+    assert m.decoder == {"method": "viterbi", **transition_model(train, names, m.header)}
     trans = np.exp(np.asarray(m.decoder["log_transitions"]))
     assert np.all(np.diag(trans) > 0.8)  # gestures last many steps: staying is the likely transition
     m.save(tmp_path / "v.npz")
