@@ -29,7 +29,7 @@ from surgcli.segmentation import decode as dec
 from surgcli.segmentation import features as feat
 from surgcli.segmentation import train as tr
 from surgcli.segmentation.common import demo_slices
-from surgcli.segmentation.model import FORMAT, FORMAT_VERSION, SegmenterModel
+from surgcli.segmentation.model import FORMAT, FORMAT_VERSION, SegmenterModel, file_version
 from surgcli.segmentation.splits import demo_groups
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -384,8 +384,10 @@ def assemble_model(data: Mapping[str, LabelledDemo], params: TrainParams,
     }
     if p.decoder != "argmax":
         header["decoder"] = {"method": p.decoder, **transition_model(data, final_names, header)}
-    if p.members > 1 or p.decoder != "argmax":
-        header.update(version=3 if p.decoder != "argmax" else 2, members=p.members)
+    header["version"] = file_version(p.members, p.decoder != "argmax")
+    if header["version"] > 1:
+        header["members"] = p.members
+    if p.members > 1:
         header["training"]["members"] = [{k: v for k, v in r.items() if k not in ("demos", "refit")}
                                          for _, _, r in runs]
     return SegmenterModel(header=header, networks=[w for _, w, _ in runs])

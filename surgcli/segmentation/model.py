@@ -167,16 +167,16 @@ class SegmenterModel:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model atomically as ``.npz`` (header JSON + float32 weights).
 
-        One network is written as format version 1 (``w/<name>``), several as
-        version 2 (``members`` in the header, ``w<i>/<name>``).
+        The version is :func:`file_version`'s: 1 (``w/<name>``), or 2 and 3
+        (``members`` in the header, ``w<i>/<name>``).
         """
         header = dict(self.header)
         header.pop("members", None)
-        if len(self.networks) == 1 and not header.get("decoder"):
-            header["version"] = 1
+        header["version"] = file_version(len(self.networks), bool(header.get("decoder")))
+        if header["version"] == 1:
             prefixes = ["w/"]
         else:
-            header.update(version=3 if header.get("decoder") else 2, members=len(self.networks))
+            header["members"] = len(self.networks)
             prefixes = [f"w{i}/" for i in range(len(self.networks))]
         check_header(header, self.networks, "model to save")
         arrays = {"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)}
@@ -185,6 +185,11 @@ class SegmenterModel:
         with atomic_output(path) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+
+
+def file_version(networks: int, decoder: bool) -> int:
+    """The format version a model is written as: 3 with a decoder, else 2 for several networks, else 1."""
+    return 3 if decoder else 2 if networks > 1 else 1
 
 
 def resolve(model: str | os.PathLike[str]) -> Path:

@@ -219,6 +219,7 @@ def test_decoder_viterbi_through_the_cli(runner, demos, tmp_path):
     assert m.header["version"] == 3 and m.decoder["method"] == "viterbi"
     r = runner.invoke(app, ["info", str(out)])
     assert r.exit_code == 0 and "labels: Viterbi path" in r.stdout
+    assert "ensemble:" not in r.stdout and "members" not in m.header["training"]  # one network is no ensemble
     _segments_are_the_models_labels(runner, demos, out, m, tmp_path)
     r = runner.invoke(app, ["train-segmenter", str(demos), "-o", str(out), *TINY, "--decoder", "beam"])
     assert_one_error(r, 2, "--decoder: expected one of argmax, viterbi")
