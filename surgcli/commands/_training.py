@@ -93,3 +93,17 @@ def epoch_progress(description: str, epochs: int) -> Iterator[Callable[..., None
         yield update
     finally:
         bar.stop()
+
+
+@contextlib.contextmanager
+def training_progress(description: str, epochs: int, jobs: int) -> Iterator[tuple[Any, Callable[..., None] | None]]:
+    """Yield ``(execution, on_epoch)`` for ``--jobs``: with ``jobs`` 1 the epoch bar of :func:`epoch_progress`
+    (``execution`` None), else worker processes with a bar over finished networks (``on_epoch`` None)."""
+    if jobs != 1:
+        from surgcli.commands._scale import execution
+
+        with execution(f"{description}: networks", jobs) as run:
+            yield run, None
+    else:
+        with epoch_progress(description, epochs) as update:
+            yield None, update

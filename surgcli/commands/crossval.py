@@ -8,19 +8,19 @@ from typing import Annotated
 import typer
 
 from surgcli.commands._common import check_outputs, fail, handle_errors
-from surgcli.commands._scale import execution, jobs_option
+from surgcli.commands._scale import jobs_option
 from surgcli.commands._training import (
     arch_option,
     channels_option,
     class_weight_option,
     decoder_option,
-    epoch_progress,
     features_option,
     members_option,
     rate_hz_option,
     refit_option,
     seed_option,
     train_params,
+    training_progress,
 )
 
 
@@ -65,15 +65,10 @@ def crossval_cli(
                          + f"; best epoch {', '.join(str(m['best_epoch']) for m in f.get('members') or [f])}, "
                          f"{f['seconds']} s\n")
 
-    if jobs != 1:  # networks in worker processes: a bar over finished networks, not epochs
-        with execution("crossval: networks", jobs) as run:
-            rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
-                                folds=fold or None, on_fold=on_fold, execution=run)
-    else:
-        with epoch_progress("crossval", params.epochs) as on_epoch:
-            rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
-                                folds=fold or None, on_fold=on_fold,
-                                on_epoch=lambda k, e, loss, v, stage: on_epoch(e, loss, v, k, stage))
+    with training_progress("crossval", params.epochs, jobs) as (run, bar):
+        rep = crossval_file(demos, splits, output, segments=segments, corrections=corrections, params=params,
+                            folds=fold or None, on_fold=on_fold, execution=run,
+                            on_epoch=bar and (lambda k, e, loss, v, stage: bar(e, loss, v, k, stage)))
     metrics = ("accuracy", "edit", "f1@10", "f1@25", "f1@50")
     rows = [[str(f["group"] or f["fold"]), *(f"{f['scores']['per_trial'][m]:.1f}" for m in metrics)]
             for f in rep["folds"]]

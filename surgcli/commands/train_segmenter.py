@@ -8,19 +8,19 @@ from typing import Annotated
 import typer
 
 from surgcli.commands._common import check_outputs, handle_errors
-from surgcli.commands._scale import execution, jobs_option
+from surgcli.commands._scale import jobs_option
 from surgcli.commands._training import (
     arch_option,
     channels_option,
     class_weight_option,
     decoder_option,
-    epoch_progress,
     features_option,
     members_option,
     rate_hz_option,
     refit_option,
     seed_option,
     train_params,
+    training_progress,
 )
 
 
@@ -58,15 +58,10 @@ def train_segmenter_cli(
     check_outputs([demos, segments, splits], {"-o": output})
     params = train_params(features=features, arch=arch, epochs=epochs, rate_hz=rate_hz, channels=channels,
                           seed=seed, class_weight=class_weight, refit=refit, members=members, decoder=decoder)
-    if jobs != 1:  # networks in worker processes: a bar over finished networks, not epochs
-        with execution("train: networks", jobs) as run:
-            model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
-                                         corrections=corrections, params=params, execution=run)
-    else:
-        with epoch_progress("train", params.epochs) as on_epoch:
-            model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
-                                         corrections=corrections, params=params,
-                                         on_epoch=lambda e, loss, v, stage: on_epoch(e, loss, v, None, stage))
+    with training_progress("train", params.epochs, jobs) as (run, bar):
+        model = train_segmenter_file(demos, output, segments=segments, splits=splits, fold=fold,
+                                     corrections=corrections, params=params, execution=run,
+                                     on_epoch=bar and (lambda e, loss, v, stage: bar(e, loss, v, None, stage)))
     tr = model.header["training"]
     best = ", ".join(f"{m['best_epoch']} of {m['epochs_run']}" for m in tr.get("members") or [tr])
     what = f"{arch} ({len(model.networks)} networks)" if len(model.networks) > 1 else arch
