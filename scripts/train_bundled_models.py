@@ -47,6 +47,13 @@ def _members(task: str) -> str:
     return f"an ensemble of {k} networks (seeds 0-{k - 1}, each with its own validation user), each " if k > 1 else ""
 
 
+def _labels(task: str) -> str:
+    if TrainParams(**TASK_PARAMS.get(task, {})).decoder != "viterbi":
+        return ""
+    return ("; labels the Viterbi path of the ensemble's probabilities under the gesture transitions counted on "
+            "the training labels")
+
+
 def card(task: str, report: Path | None) -> dict[str, Any]:
     c: dict[str, Any] = {
          "data": f"JIGSAWS {task}: kinematics and transcriptions of the trials in jigsaws-full (subjects B-I "
@@ -55,8 +62,7 @@ def card(task: str, report: Path | None) -> dict[str, Any]:
          "protocol": f"{_members(task)}trained on all labelled trials (early stopping on one user's trials "
                      "picks the number of epochs, then a refit on every trial for that many); scores from "
                      "leave-one-user-out cross-validation over the users present, kinematics only, "
-                     "each trial cropped to its labelled range; labels the Viterbi path of the ensemble's "
-                     "probabilities under the gesture transitions counted on the training labels"
+                     "each trial cropped to its labelled range" + _labels(task)
                      + "".join(f"; {k} {v}" for k, v in TASK_PARAMS.get(task, {}).items())}
     if report is not None:
         rep = json.loads(report.read_text())
